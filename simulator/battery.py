@@ -1,0 +1,61 @@
+"""LiPo pack: open-circuit voltage from state of charge, sag with current through R_internal.
+
+Current is the rotors' mechanical power (drag torque × speed) over the propulsion efficiency
+at the present terminal voltage, plus the avionics draw.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadsitl.airframe import Airframe
+from simulator.params import SimParamStore
+
+# Resting LiPo cell voltage against state of charge (typical discharge curve at low C).
+_SOC = np.array([0.0, 0.05, 0.10, 0.20, 0.40, 0.60, 0.80, 0.90, 1.00])
+_OCV_V = np.array([3.27, 3.50, 3.60, 3.70, 3.77, 3.85, 3.95, 4.05, 4.20])
+
+
+def cell_ocv_v(soc: float) -> float:
+    return float(np.interp(soc, _SOC, _OCV_V))
+
+
+@dataclass(frozen=True)
+class BatteryReading:
+    voltage_v: float
+    cell_voltage_v: float
+    current_a: float
+    consumed_mah: float
+    consumed_j: float
+    remaining_frac: float
+
+
+class Battery:
+    def __init__(self, af: Airframe, store: SimParamStore):
+        self._af = af
+        self._store = store
+        self.soc = store.battery.start_pct / 100.0
+        self.consumed_mah = 0.0
+        self.consumed_j = 0.0
+        self.current_a = af.battery.avionics_current_a
+        self.voltage_v = cell_ocv_v(self.soc) * af.battery.cells
+
+    def update(self, rotor_speeds_radps, motor_eff, dt_s: float) -> BatteryReading:
+        b = self._af.battery
+        d = self._af.rotor.drag_coeff_nmprs2
+        mech_w = sum(e * d * w * w * abs(w) for w, e in zip(rotor_speeds_radps, motor_eff))
+        ocv = cell_ocv_v(self.soc) * b.cells
+        # Solve P = V·I with V = OCV − R·I for the smaller root; clamp past the power limit.
+        p_elec = mech_w / b.propulsion_efficiency
+        disc = ocv * ocv - 4.0 * b.internal_resistance_ohm * p_elec
+        i_prop = ((ocv - disc ** 0.5) / (2.0 * b.internal_resistance_ohm) if disc > 0
+                  else ocv / (2.0 * b.internal_resistance_ohm))
+        self.current_a = i_prop + b.avionics_current_a
+        self.voltage_v = max(0.0, ocv - b.internal_resistance_ohm * self.current_a)
+        drawn_mah = self.current_a * dt_s / 3.6 * self._store.battery.drain_factor
+        self.consumed_mah += drawn_mah
+        self.consumed_j += self.voltage_v * self.current_a * dt_s * self._store.battery.drain_factor
+        self.soc = max(0.0, self.soc - drawn_mah / b.capacity_mah)
+        return BatteryReading(self.voltage_v, self.voltage_v / b.cells, self.current_a,
+                              self.consumed_mah, self.consumed_j, self.soc)

@@ -1,0 +1,118 @@
+"""UDP MAVLink endpoints for the simulator: datagram in, decoded messages out, bad data counted."""
+from __future__ import annotations
+
+import socket
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+# MAVLink has no component id for a simulator; one of the user range marks ours.
+SIM_COMPONENT_ID = 51
+
+
+@dataclass
+class LinkCounters:
+    datagrams_in: int = 0
+    messages_in: int = 0
+    bad_datagrams: int = 0     # undecodable bytes, bad CRC, truncated frames
+    ignored_messages: int = 0  # well-formed messages the simulator has no use for
+    datagrams_out: int = 0
+
+
+def parse_endpoint(text: str) -> tuple[str, str, int]:
+    """``udpout:HOST:PORT`` (send first) or ``udpin:HOST:PORT`` (bind and wait)."""
+    try:
+        kind, host, port = text.split(":")
+        port_n = int(port)
+    except ValueError as exc:
+        raise ValueError(f"expected udpout:HOST:PORT or udpin:HOST:PORT, got {text!r}") from exc
+    if kind not in ("udpout", "udpin") or not (0 < port_n < 65536):
+        raise ValueError(f"expected udpout:HOST:PORT or udpin:HOST:PORT, got {text!r}")
+    return kind, host, port_n
+
+
+class MavlinkUdp:
+    """One UDP socket speaking MAVLink 2.
+
+    In ``udpout`` mode the peer address is fixed and we speak first; in ``udpin`` mode we bind
+    and answer whoever sent to us last (as PX4's and jMAVSim's UDP links do).
+    """
+
+    def __init__(self, kind: str, host: str, port: int, system_id: int, component_id: int):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        if kind == "udpin":
+            self.sock.bind((host, port))
+            self.peer: tuple[str, int] | None = None
+        else:
+            self.sock.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
+            self.peer = (host, port)
+        self.sock.setblocking(False)
+        self.mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.counters = LinkCounters()
+        self._pending = bytearray()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, msg) -> None:
+        self.queue(msg)
+        self.flush()
+
+    def queue(self, msg) -> None:
+        """Pack a message into the pending datagram (MAVLink allows several per datagram)."""
+        self._pending += msg.pack(self.mav)
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        data, self._pending = bytes(self._pending), bytearray()
+        if self.peer is None:
+            return
+        try:
+            self.sock.sendto(data, self.peer)
+            self.counters.datagrams_out += 1
+        except OSError:
+            # A peer that is not (yet) listening must not stop the simulation.
+            pass
+
+    def receive(self, max_datagrams: int = 1_000_000) -> list:
+        """Messages of up to ``max_datagrams`` datagrams waiting on the socket (non-blocking)."""
+        out = []
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                return out
+            self.counters.datagrams_in += 1
+            if self.peer is None or self.peer != addr:
+                self.peer = addr
+            try:
+                msgs = self.mav.parse_buffer(data) or []
+            except Exception:  # pymavlink raises a variety of types on garbage
+                self.counters.bad_datagrams += 1
+                self.mav.buf = bytearray()
+                self.mav.buf_index = 0
+                continue
+            bad = False
+            for m in msgs:
+                if m.get_type() == "BAD_DATA":
+                    bad = True
+                else:
+                    self.counters.messages_in += 1
+                    out.append(m)
+            # A datagram is self-contained: never let a torn frame poison the next one.
+            if not msgs or len(self.mav.buf) - self.mav.buf_index > 0:
+                bad = True
+                self.mav.buf = bytearray()
+                self.mav.buf_index = 0
+                self.mav.expected_length = mavlink2.HEADER_LEN + 2
+            if bad:
+                self.counters.bad_datagrams += 1
+        return out
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,338 @@
+"""The simulator process: physics, sensors and the PX4-style HIL link, in lockstep.
+
+Per tick of simulated time (250 Hz): send HIL_SENSOR (and HIL_GPS, HIL_STATE_QUATERNION,
+BATTERY_STATUS when due) for the present state; wait for the HIL_ACTUATOR_CONTROLS answering it
+(lockstep) or take the latest one (free-running autopilot); advance the physics one tick.
+Until the first actuator message arrives nothing advances, so a flight does not depend on how
+long the autopilot took to start; the last HIL_SENSOR is repeated meanwhile.
+"""
+from __future__ import annotations
+
+import math
+import select
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from quadsitl.airframe import load_airframe
+from quadsitl.earth import earth_field_ned_gauss
+from quadsitl.geodesy import LocalTangentPlane
+from quadsitl.rotation import dcm_from_quat
+from simulator.battery import Battery
+from simulator.control_link import ControlLink
+from simulator.dynamics import (IU_CMD, IU_EFF, IU_FORCE, IU_TORQUE, IU_WIND, IX_POS, IX_QUAT,
+                                IX_RATE, IX_ROTOR, IX_VEL, Stepper, derivative_function,
+                                resting_state)
+from simulator.environment import Environment
+from simulator.mavlink_io import SIM_COMPONENT_ID, MavlinkUdp, parse_endpoint
+from simulator.pacer import Pacer
+from simulator.params import SimParamStore
+from simulator.sensors.baro import Barometer
+from simulator.sensors.gps import GpsReceiver
+from simulator.sensors.imu import Imu
+from simulator.sensors.mag import Magnetometer
+
+# HIL_SENSOR.fields_updated groups (PX4's simulator interface): accel 0-2, gyro 3-5, mag 6-8,
+# baro abs pressure 9, pressure altitude 11, temperature 12.
+FIELDS_IMU = 0x3F
+FIELDS_MAG = 0x1C0
+FIELDS_BARO = (1 << 9) | (1 << 11) | (1 << 12)
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
+MODE_FLAG_ARMED = 128
+
+
+@dataclass
+class SimConfig:
+    instance: int = 0
+    airframe: str = "quad_x_450"
+    home: tuple[float, float, float] = DEFAULT_HOME
+    seed: int = 0
+    speed: float | None = 1.0           # None = unpaced
+    link: str | None = None             # default udpout:127.0.0.1:4560+i
+    control_port: int | None = None     # default 14600+i
+    sensor_rate_hz: float = 250.0
+    physics_rate_hz: float = 1000.0
+    hil_state_rate_hz: float = 50.0    # PX4 asks for more with SET_MESSAGE_INTERVAL when it needs it
+    battery_rate_hz: float = 5.0
+    duration_s: float | None = None     # stop after this much simulated time
+    resend_s: float = 0.2               # wall time before the last HIL_SENSOR is sent again
+    params: dict[str, float] = field(default_factory=dict)
+    initial_yaw_rad: float = 0.0
+
+
+@dataclass
+class SimStats:
+    ticks: int = 0
+    resends: int = 0
+    nonfinite_controls: int = 0
+    touchdowns: int = 0
+    last_touchdown_speed_mps: float = 0.0     # |v| at first foot contact
+    last_touchdown_vz_mps: float = 0.0        # descent rate at first foot contact
+    max_touchdown_speed_mps: float = 0.0
+
+
+class SimulatorNode:
+    def __init__(self, cfg: SimConfig):
+        self.cfg = cfg
+        self.af = load_airframe(cfg.airframe)
+        self.store = SimParamStore()
+        for name, value in cfg.params.items():
+            self.store.set(name, value)
+        seeds = np.random.SeedSequence(cfg.seed).spawn(5)
+        rng = [np.random.default_rng(s) for s in seeds]
+        self.ltp = LocalTangentPlane(*cfg.home)
+        self.dt_us = int(round(1e6 / cfg.sensor_rate_hz))
+        self.dt_s = self.dt_us * 1e-6
+        substeps = max(1, int(round(cfg.physics_rate_hz / cfg.sensor_rate_hz)))
+        self.stepper = Stepper(self.af, self.dt_s, substeps)
+        self.stepper.x[:] = resting_state(self.af, cfg.initial_yaw_rad)
+        self.stepper.u[IU_EFF] = 1.0
+        _, sf, _, _ = derivative_function(self.af)(self.stepper.x, self.stepper.u)
+        self.stepper.specific_force_frd[:] = np.asarray(sf).ravel()
+        self.imu = Imu(self.store, rng[0])
+        self.mag = Magnetometer(self.store, rng[1], earth_field_ned_gauss(*cfg.home))
+        self.baro = Barometer(self.store, rng[2])
+        self.gps = GpsReceiver(self.store, rng[3], self.ltp)
+        self.env = Environment(self.store, rng[4])
+        self.battery = Battery(self.af, self.store)
+        self.stats = SimStats()
+
+        self.t_us = 0
+        self.lockstep = True
+        self.got_first_actuator = False
+        self.armed = False
+        self.motor_cmd = [0.0, 0.0, 0.0, 0.0]
+        self._in_contact = True
+        self._airborne_since_us = 0
+        self._next_state_us = 0
+        self._next_battery_us = 0
+        self._next_status_us = 0
+        self._hil_state_interval_us = (int(round(1e6 / cfg.hil_state_rate_hz))
+                                       if cfg.hil_state_rate_hz > 0 else -1)
+        self._last_sensor_msg = None
+
+        sysid = 1 + cfg.instance
+        kind, host, port = parse_endpoint(cfg.link or f"udpout:127.0.0.1:{4560 + cfg.instance}")
+        self.hil = MavlinkUdp(kind, host, port, sysid, SIM_COMPONENT_ID)
+        cport = cfg.control_port if cfg.control_port is not None else 14600 + cfg.instance
+        self.control = ControlLink(MavlinkUdp("udpin", "127.0.0.1", cport, sysid,
+                                              SIM_COMPONENT_ID), self.store)
+        self.pacer = Pacer(cfg.speed)
+        self.stop_requested = False
+
+    # ---- sensors out -------------------------------------------------------------------
+    def _send_sensors(self) -> None:
+        x = self.stepper.x
+        q = x[IX_QUAT]
+        dcm = dcm_from_quat(q)
+        accel, gyro = self.imu.sample(self.stepper.specific_force_frd, x[IX_RATE], self.dt_s)
+        fields = FIELDS_IMU | FIELDS_BARO
+        mag = self.mag.sample(dcm)
+        if mag is None:
+            mag = [0.0, 0.0, 0.0]
+        else:
+            fields |= FIELDS_MAG
+        alt_amsl = self.cfg.home[2] - float(x[2])
+        pressure_pa, pressure_alt_m, temp_c = self.baro.sample(alt_amsl, self.dt_s)
+        msg = mavlink2.MAVLink_hil_sensor_message(
+            self.t_us, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
+            mag[0], mag[1], mag[2], pressure_pa * 0.01, 0.0, pressure_alt_m, temp_c, fields, 0)
+        self._last_sensor_msg = msg
+
+        # One datagram per tick, HIL_SENSOR last: an autopilot that runs its loop on HIL_SENSOR
+        # has the tick's GPS, ground truth and battery already in hand.
+        fix = self.gps.update(self.t_us, x[IX_POS], x[IX_VEL])
+        if fix is not None:
+            self.hil.queue(self._gps_message(fix))
+        if self._hil_state_interval_us > 0 and self.t_us >= self._next_state_us:
+            self._next_state_us = self.t_us + self._hil_state_interval_us
+            self.hil.queue(self._state_message())
+        if self.t_us >= self._next_battery_us:
+            self._next_battery_us = self.t_us + int(1e6 / self.cfg.battery_rate_hz)
+            self.hil.queue(self._battery_message())
+        self.hil.queue(msg)
+        self.hil.flush()
+
+    def _gps_message(self, fix) -> mavlink2.MAVLink_hil_gps_message:
+        vn, ve, vd = fix.vel_ned_mps
+        ground = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
+        return mavlink2.MAVLink_hil_gps_message(
+            self.t_us, fix.fix_type, int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)),
+            int(round(fix.alt_amsl_m * 1000)), _u16(fix.h_acc_m * 100), _u16(fix.v_acc_m * 100),
+            _u16(ground * 100), _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog,
+            fix.satellites, 0, 0)
+
+    def _state_message(self) -> mavlink2.MAVLink_hil_state_quaternion_message:
+        x = self.stepper.x
+        lat, lon, alt = self.ltp.geodetic_from_ned(float(x[0]), float(x[1]), float(x[2]))
+        wind = self.stepper.u[IU_WIND]
+        dcm = dcm_from_quat(x[IX_QUAT])
+        airspeed = float(np.linalg.norm(x[IX_VEL] - wind))
+        sf_mg = self.stepper.specific_force_frd * (1000.0 / 9.80665)
+        return mavlink2.MAVLink_hil_state_quaternion_message(
+            self.t_us, [float(v) for v in x[IX_QUAT]], float(x[10]), float(x[11]), float(x[12]),
+            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+            _i16(x[3] * 100), _i16(x[4] * 100), _i16(x[5] * 100),
+            _u16(airspeed * 100), _u16(airspeed * 100),
+            _i16(sf_mg[0]), _i16(sf_mg[1]), _i16(sf_mg[2]))
+
+    def _battery_message(self) -> mavlink2.MAVLink_battery_status_message:
+        b = self.battery
+        cells = self.af.battery.cells
+        cell_mv = _u16(b.voltage_v / cells * 1000)
+        voltages = [cell_mv] * cells + [65535] * (10 - cells)
+        return mavlink2.MAVLink_battery_status_message(
+            0, mavlink2.MAV_BATTERY_FUNCTION_ALL, mavlink2.MAV_BATTERY_TYPE_LIPO, 32767, voltages,
+            _i16(b.current_a * 100), int(b.consumed_mah), int(b.consumed_j / 100),
+            int(round(b.soc * 100)), 0, mavlink2.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0], 0, 0)
+
+    # ---- link in -----------------------------------------------------------------------
+    def _handle(self, msgs) -> bool:
+        """Apply received messages; True if the controls answering the present tick arrived."""
+        answered = False
+        for m in msgs:
+            t = m.get_type()
+            if t == "HIL_ACTUATOR_CONTROLS":
+                lockstep = bool(m.flags & 1)
+                if lockstep and m.time_usec < self.t_us:
+                    continue  # a stale answer to a repeated sensor message
+                self.lockstep = lockstep
+                self.got_first_actuator = True
+                self.armed = bool(m.mode & MODE_FLAG_ARMED)
+                cmds = m.controls[0:4]
+                clean = []
+                for c in cmds:
+                    if not math.isfinite(c):
+                        self.stats.nonfinite_controls += 1
+                        c = 0.0
+                    clean.append(min(1.0, max(0.0, c)))
+                self.motor_cmd = clean if self.armed else [0.0, 0.0, 0.0, 0.0]
+                answered = True
+            elif t == "COMMAND_LONG" and m.command == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+                self._set_message_interval(m)
+            else:
+                self.hil.counters.ignored_messages += 1
+        return answered
+
+    def _set_message_interval(self, m) -> None:
+        result = mavlink2.MAV_RESULT_ACCEPTED
+        if int(m.param1) == mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+            interval = m.param2
+            if interval == -1:
+                self._hil_state_interval_us = -1
+            elif interval == 0:
+                self._hil_state_interval_us = int(round(1e6 / self.cfg.hil_state_rate_hz))
+            elif interval > 0:
+                self._hil_state_interval_us = max(self.dt_us, int(interval))
+            else:
+                result = mavlink2.MAV_RESULT_DENIED
+        else:
+            result = mavlink2.MAV_RESULT_UNSUPPORTED
+        self.hil.send(mavlink2.MAVLink_command_ack_message(
+            m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+
+    def _wait_for_controls(self) -> None:
+        """Block (lockstep) until the answer to the present tick arrives; serve the control link.
+
+        One select and one recv per tick on the hot path: at thousands of ticks per second the
+        system calls, not the Python, set the pace.
+        """
+        if not self.lockstep and self.got_first_actuator:
+            self._handle(self.hil.receive())
+            return
+        last_send = time.monotonic()  # link timer, not simulated time
+        hil_sock, ctl_sock = self.hil.sock, self.control.link.sock
+        fds = [hil_sock, ctl_sock]
+        while not self.stop_requested:
+            ready, _, _ = select.select(fds, [], [], 0.05)
+            if hil_sock in ready and self._handle(self.hil.receive(max_datagrams=1)):
+                if self.lockstep or not self.got_first_actuator:
+                    return
+            if not self.lockstep and self.got_first_actuator:
+                return
+            if ctl_sock in ready:
+                self.control.poll()
+            if not ready and time.monotonic() - last_send > self.cfg.resend_s:
+                last_send = time.monotonic()
+                self.stats.resends += 1
+                self.hil.send(self._last_sensor_msg)
+
+    # ---- physics -----------------------------------------------------------------------
+    def _advance(self) -> None:
+        s = self.stepper
+        u = s.u
+        u[IU_CMD] = self.motor_cmd
+        t_s = self.t_us * 1e-6
+        u[IU_WIND] = self.env.wind_ned_mps(self.dt_s)
+        force, torque = self.env.disturbance(t_s)
+        u[IU_FORCE] = force
+        u[IU_TORQUE] = torque
+        p = self.store.propulsion
+        eff = (p.motor1_eff, p.motor2_eff, p.motor3_eff, p.motor4_eff)
+        u[IU_EFF] = eff
+        v_before = s.x[IX_VEL].copy()
+        s.step()
+        self.t_us += self.dt_us
+        self.stats.ticks += 1
+        self.battery.update(s.x[IX_ROTOR], eff, self.dt_s)
+        contact = s.penetration_m > 0.0
+        if contact and not self._in_contact:
+            # Feet bounce on touchdown; count a new touchdown only after ≥ 0.2 s in the air.
+            if self.t_us - self._airborne_since_us >= 200_000:
+                self.stats.touchdowns += 1
+                self.stats.last_touchdown_speed_mps = float(np.linalg.norm(v_before))
+                self.stats.last_touchdown_vz_mps = float(v_before[2])
+                self.stats.max_touchdown_speed_mps = max(self.stats.max_touchdown_speed_mps,
+                                                         self.stats.last_touchdown_speed_mps)
+        elif not contact and self._in_contact:
+            self._airborne_since_us = self.t_us
+        self._in_contact = contact
+
+    def status_values(self) -> dict[str, float]:
+        x = self.stepper.x
+        return {
+            "TIME_S": self.t_us * 1e-6,
+            "GND": 1.0 if self._in_contact else 0.0,
+            "TD_CNT": float(self.stats.touchdowns),
+            "TD_SPD": self.stats.last_touchdown_speed_mps,
+            "TD_VZ": self.stats.last_touchdown_vz_mps,
+            "TD_MAX": self.stats.max_touchdown_speed_mps,
+            "ALT_M": -float(x[2]),
+            "BAT_PCT": self.battery.soc * 100.0,
+            "BAD_DGRAM": float(self.hil.counters.bad_datagrams
+                               + self.control.link.counters.bad_datagrams),
+        }
+
+    def run(self) -> SimStats:
+        end_us = None if self.cfg.duration_s is None else int(self.cfg.duration_s * 1e6)
+        poll_every = max(1, int(0.02 / self.dt_s))
+        try:
+            while not self.stop_requested:
+                if end_us is not None and self.t_us >= end_us:
+                    break
+                self._send_sensors()
+                self._wait_for_controls()
+                if self.stop_requested:
+                    break
+                if self.stats.ticks % poll_every == 0:
+                    self.control.poll()
+                if self.t_us >= self._next_status_us:
+                    self._next_status_us = self.t_us + 1_000_000
+                    self.control.publish(self.t_us // 1000, self.status_values())
+                self.pacer.wait_until((self.t_us + self.dt_us) * 1e-6)
+                self._advance()
+        finally:
+            self.hil.close()
+            self.control.link.close()
+        return self.stats
+
+
+def _i16(v: float) -> int:
+    return int(max(-32767, min(32767, round(float(v)))))
+
+
+def _u16(v: float) -> int:
+    return int(max(0, min(65534, round(float(v)))))
