@@ -46,12 +46,13 @@ class Battery:
         d = self._af.rotor.drag_coeff_nmprs2
         mech_w = sum(e * d * w * w * abs(w) for w, e in zip(rotor_speeds_radps, motor_eff))
         ocv = cell_ocv_v(self.soc) * b.cells
-        # Solve P = V·I with V = OCV − R·I for the smaller root; clamp past the power limit.
+        # Terminal voltage V = OCV − R·I sags with the total current I; the propulsion draws
+        # P = V·(I − I_avionics). Take the smaller root; past the pack's power limit, clamp.
         p_elec = mech_w / b.propulsion_efficiency
-        disc = ocv * ocv - 4.0 * b.internal_resistance_ohm * p_elec
-        i_prop = ((ocv - disc ** 0.5) / (2.0 * b.internal_resistance_ohm) if disc > 0
-                  else ocv / (2.0 * b.internal_resistance_ohm))
-        self.current_a = i_prop + b.avionics_current_a
+        r, i_av = b.internal_resistance_ohm, b.avionics_current_a
+        bq = ocv + r * i_av
+        disc = bq * bq - 4.0 * r * (ocv * i_av + p_elec)
+        self.current_a = (bq - disc ** 0.5) / (2.0 * r) if disc > 0 else bq / (2.0 * r)
         self.voltage_v = max(0.0, ocv - b.internal_resistance_ohm * self.current_a)
         drawn_mah = self.current_a * dt_s / 3.6 * self._store.battery.drain_factor
         self.consumed_mah += drawn_mah

@@ -41,6 +41,7 @@ class MavlinkUdp:
     def __init__(self, kind: str, host: str, port: int, system_id: int, component_id: int):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._answer_sender = kind == "udpin"
         if kind == "udpin":
             self.sock.bind((host, port))
             self.peer: tuple[str, int] | None = None
@@ -49,9 +50,15 @@ class MavlinkUdp:
             self.peer = (host, port)
         self.sock.setblocking(False)
         self.mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self.mav.robust_parsing = True
+        self._parser = self._new_parser()
         self.counters = LinkCounters()
         self._pending = bytearray()
+
+    @staticmethod
+    def _new_parser():
+        parser = mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        return parser
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -88,28 +95,24 @@ class MavlinkUdp:
             except OSError:
                 return out
             self.counters.datagrams_in += 1
-            if self.peer is None or self.peer != addr:
+            if self._answer_sender:
                 self.peer = addr
+            parser = self._parser
             try:
-                msgs = self.mav.parse_buffer(data) or []
+                msgs = parser.parse_buffer(data) or []
             except Exception:  # pymavlink raises a variety of types on garbage
-                self.counters.bad_datagrams += 1
-                self.mav.buf = bytearray()
-                self.mav.buf_index = 0
-                continue
-            bad = False
+                msgs, parser.buf = [], bytearray(b"x")
+            bad = not msgs
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
                     bad = True
                 else:
                     self.counters.messages_in += 1
                     out.append(m)
-            # A datagram is self-contained: never let a torn frame poison the next one.
-            if not msgs or len(self.mav.buf) - self.mav.buf_index > 0:
+            if len(parser.buf) - parser.buf_index > 0:
+                # A datagram is self-contained: a torn frame must not poison the next one.
                 bad = True
-                self.mav.buf = bytearray()
-                self.mav.buf_index = 0
-                self.mav.expected_length = mavlink2.HEADER_LEN + 2
+                self._parser = self._new_parser()
             if bad:
                 self.counters.bad_datagrams += 1
         return out

@@ -147,10 +147,12 @@ class SimulatorNode:
         if fix is not None:
             self.hil.queue(self._gps_message(fix))
         if self._hil_state_interval_us > 0 and self.t_us >= self._next_state_us:
-            self._next_state_us = self.t_us + self._hil_state_interval_us
+            self._next_state_us = _next_due(self._next_state_us, self._hil_state_interval_us,
+                                            self.t_us)
             self.hil.queue(self._state_message())
         if self.t_us >= self._next_battery_us:
-            self._next_battery_us = self.t_us + int(1e6 / self.cfg.battery_rate_hz)
+            self._next_battery_us = _next_due(self._next_battery_us,
+                                              int(1e6 / self.cfg.battery_rate_hz), self.t_us)
             self.hil.queue(self._battery_message())
         self.hil.queue(msg)
         self.hil.flush()
@@ -328,6 +330,12 @@ class SimulatorNode:
             self.hil.close()
             self.control.link.close()
         return self.stats
+
+
+def _next_due(due_us: int, interval_us: int, now_us: int) -> int:
+    """Next send time on the message's own schedule, so a rate off the tick grid averages out."""
+    due_us += interval_us
+    return due_us if due_us > now_us else now_us + interval_us
 
 
 def _i16(v: float) -> int:

@@ -50,13 +50,13 @@ _FLT_EPS = 1.1920929e-07
 
 @dataclass(frozen=True)
 class PositionControlParams:
-    xy_p: float = param("MPC_XY_P", 0.95, 0.0, 2.0, "1/s",
+    xy_p: float = param("MPC_XY_P", 1.0, 0.0, 2.0, "1/s",
                         "horizontal position gain: velocity setpoint per metre of error")
     z_p: float = param("MPC_Z_P", 1.0, 0.0, 1.5, "1/s",
                        "vertical position gain: velocity setpoint per metre of error")
-    xy_vel_p_acc: float = param("MPC_XY_VEL_P_ACC", 1.8, 1.2, 5.0, "1/s",
+    xy_vel_p_acc: float = param("MPC_XY_VEL_P_ACC", 2.5, 1.2, 5.0, "1/s",
                                 "horizontal velocity P: m/s² per m/s of error")
-    xy_vel_i_acc: float = param("MPC_XY_VEL_I_ACC", 0.4, 0.0, 60.0, "1/s²",
+    xy_vel_i_acc: float = param("MPC_XY_VEL_I_ACC", 0.8, 0.0, 60.0, "1/s²",
                                 "horizontal velocity I: m/s² per m of integrated error")
     xy_vel_d_acc: float = param("MPC_XY_VEL_D_ACC", 0.2, 0.0, 2.0, "s",
                                 "horizontal velocity D: m/s² per m/s² of measured acceleration")
@@ -399,7 +399,7 @@ class PositionControl:
         tx, ty, tz, at_min, at_max, xy_limited = self._acc_to_thrust(asx, asy, asz)
 
         # -- anti-windup and integration --
-        sat_z = (at_min and ez >= 0.0) or (at_max and ez <= 0.0)
+        sat_z = at_min or at_max
         sat_xy = acc_limited or xy_limited
         if landed:
             self._int_x = self._int_y = self._int_z = 0.0
@@ -408,7 +408,7 @@ class PositionControl:
                 ex = 0.0
             if not isf(ey) or (sat_xy and ey * req_y > 0.0):
                 ey = 0.0
-            if not isf(ez) or sat_z:
+            if not isf(ez) or (at_min and ez >= 0.0) or (at_max and ez <= 0.0):
                 ez = 0.0
             ki = p.xy_vel_i_acc * dt_s
             ix += ki * ex

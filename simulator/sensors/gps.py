@@ -48,7 +48,10 @@ class GpsReceiver:
         """Call every physics tick; returns the fix due for delivery at ``time_us``, if any."""
         g = self._store.gps
         if time_us >= self._next_sample_us:
-            self._next_sample_us = time_us + int(round(1e6 / g.rate_hz))
+            interval = int(round(1e6 / g.rate_hz))
+            self._next_sample_us += interval
+            if self._next_sample_us <= time_us:
+                self._next_sample_us = time_us + interval
             fix = self._measure(time_us, pos_ned_m, vel_ned_mps)
             if g.disable == 0:
                 self._pending.append((time_us + int(round(g.delay_s * 1e6)), fix))

@@ -1,0 +1,137 @@
+"""The PX4-structured cascade: position → attitude → rate → mixer, once per IMU sample.
+
+Interfaces between the stages are physical, so model-based controllers plug in at the same
+places: acceleration setpoint NED (m/s²) → attitude quaternion + collective thrust (N) → body
+rate setpoint (rad/s) → angular-acceleration setpoint (rad/s²) → torque = I·α (N·m) → rotor
+thrusts (N) → motor commands [0, 1].
+
+The position loop may run every QS_POS_LOOP_DIV-th call (its dt is then the sum of the calls'
+dt); attitude, rate and mixer run at every call. The mixer's saturation flags of one call feed
+the rate integrators' anti-windup of the next, as in PX4 (control_allocator_status).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from quadsitl.airframe import Airframe, load_airframe
+from quadsitl.paramspec import param
+
+from ._fmath import NAN, NAN3, quat4, yaw_from_quat
+from .attitude_control import AttitudeControl, AttitudeControlParams, AttitudeControlStatus
+from .mixer import Mixer, MixerParams, MixerStatus
+from .position_control import PositionControl, PositionControlParams, PositionControlStatus
+from .rate_control import RateControl, RateControlParams, RateControlStatus
+
+_isfinite = math.isfinite
+
+
+@dataclass(slots=True)
+class VehicleState:
+    """Estimator output the cascade consumes (NED / FRD, SI)."""
+    pos_ned_m: tuple
+    vel_ned_mps: tuple
+    q_wxyz: tuple
+    rates_frd_radps: tuple
+    acc_ned_mps2: tuple | None = None   # optional acceleration estimate for the velocity D term
+
+
+@dataclass(slots=True)
+class TrajectorySetpoint:
+    """PX4 trajectory_setpoint semantics: NaN = that component is not controlled."""
+    pos_ned_m: tuple = NAN3
+    vel_ned_mps: tuple = NAN3
+    acc_ned_mps2: tuple = NAN3
+    yaw_rad: float = NAN
+    yaw_rate_radps: float = NAN
+
+
+@dataclass(frozen=True)
+class CascadeParams:
+    pos_loop_div: int = param("QS_POS_LOOP_DIV", 1, 1, 25, "",
+                              "run the position loop every n-th IMU sample", is_int=True)
+
+
+@dataclass(slots=True)
+class CascadeStatus:
+    motor_cmd: tuple                     # [0, 1] per rotor (PX4 quad-X order)
+    armed: bool
+    landed: bool
+    pos_ran: bool                        # the position loop ran in this call
+    position: PositionControlStatus
+    attitude: AttitudeControlStatus
+    rate: RateControlStatus
+    torque_sp_frd_nm: tuple
+    mixer: MixerStatus
+
+
+@dataclass
+class CascadeGains:
+    """All parameter sets of the cascade, for construction in one piece."""
+    position: PositionControlParams | None = None
+    attitude: AttitudeControlParams = field(default_factory=AttitudeControlParams)
+    rate: RateControlParams = field(default_factory=RateControlParams)
+    mixer: MixerParams = field(default_factory=MixerParams)
+    cascade: CascadeParams = field(default_factory=CascadeParams)
+
+
+class CascadedPid:
+    def __init__(self, airframe: Airframe | None = None, gains: CascadeGains | None = None):
+        af = airframe if airframe is not None else load_airframe()
+        g = gains if gains is not None else CascadeGains()
+        self.airframe = af
+        self.position = PositionControl(af, g.position)
+        self.attitude = AttitudeControl(g.attitude)
+        self.rate = RateControl(g.rate)
+        self.mixer = Mixer(af, g.mixer)
+        self.params = g.cascade
+        self._inertia = af.inertia_diag_kgm2
+        self.reset()
+
+    def reset(self) -> None:
+        self.position.reset()
+        self.attitude.reset()
+        self.rate.reset()
+        self.mixer.reset()
+        self._count = 0
+        self._pos_dt = 0.0
+        self._status = None
+
+    def status(self) -> CascadeStatus | None:
+        return self._status
+
+    def update(self, state: VehicleState, setpoint: TrajectorySetpoint, dt_s: float,
+               landed: bool = False, armed: bool = True) -> CascadeStatus:
+        """One IMU sample: motor commands and every intermediate setpoint."""
+        if not armed:
+            # PX4 resets the integrators while disarmed; outputs are zeros.
+            self.position.reset()
+            self.rate.reset_integral()
+        q = quat4(state.q_wxyz)
+        dt_ok = _isfinite(dt_s) and dt_s > 0.0
+        if dt_ok:
+            self._pos_dt += dt_s
+        self._count += 1
+        pos_ran = self._count >= self.params.pos_loop_div
+        if pos_ran:
+            self._count = 0
+            yaw = yaw_from_quat(q)
+            pst = self.position.update(state.pos_ned_m, state.vel_ned_mps, setpoint.pos_ned_m,
+                                       setpoint.vel_ned_mps, setpoint.acc_ned_mps2,
+                                       setpoint.yaw_rad, yaw, self._pos_dt if dt_ok else dt_s,
+                                       landed, state.acc_ned_mps2)
+            self._pos_dt = 0.0
+        else:
+            pst = self.position.status()
+        yawspeed = setpoint.yaw_rate_radps
+        ast = self.attitude.update(q, pst.q_sp_wxyz, yawspeed if _isfinite(yawspeed) else 0.0)
+        mst_prev = self.mixer.status()
+        rst = self.rate.update(state.rates_frd_radps, ast.rates_sp_frd_radps, dt_s, landed,
+                               mst_prev.sat_pos, mst_prev.sat_neg)
+        ix, iy, iz = self._inertia
+        a = rst.ang_acc_sp_frd_radps2
+        torque = (ix * a[0], iy * a[1], iz * a[2])
+        mst = self.mixer.update(pst.thrust_sp_n, torque, armed)
+        st = self._status = CascadeStatus(mst.motor_cmd, armed, landed, pos_ran, pst, ast, rst,
+                                          torque, mst)
+        return st

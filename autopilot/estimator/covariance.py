@@ -1,0 +1,134 @@
+"""The error-state covariance: its prediction through one IMU interval and Kalman updates.
+
+Every buffer is allocated once; the 250 Hz prediction writes into them in place.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from autopilot.estimator.state import ABIAS, ATT, BBIAS, GBIAS, N_ERR, VEL
+
+# Variances are kept above this so rounding can never drive one negative.
+_VAR_FLOOR = 1e-14
+
+# Flat indices into F (row-major 16×16) of the blocks that change every step, in the order
+# _fill_transition writes their values.
+_R_ROWS = [(r, c) for r in range(3) for c in range(3)]
+_IDX_ATT_GBIAS = [(0 + r) * N_ERR + (9 + c) for r, c in _R_ROWS]
+_IDX_VEL_ATT = [(3 + r) * N_ERR + (0 + c) for r, c in _R_ROWS]
+_IDX_VEL_ABIAS = [(3 + r) * N_ERR + (12 + c) for r, c in _R_ROWS]
+_IDX_POS_VEL = [(6 + i) * N_ERR + (3 + i) for i in range(3)]
+_F_STEP_IDX = np.array(_IDX_ATT_GBIAS + _IDX_VEL_ATT + _IDX_VEL_ABIAS + _IDX_POS_VEL)
+
+
+class ErrorCovariance:
+    """P of the 16-state error vector (layout in autopilot.estimator.state)."""
+
+    def __init__(self, gyro_noise_radps: float, accel_noise_mps2: float, gyro_bias_nsd: float,
+                 accel_bias_nsd: float, baro_bias_nsd: float):
+        self._sig = (gyro_noise_radps, accel_noise_mps2, gyro_bias_nsd, accel_bias_nsd,
+                     baro_bias_nsd)
+        self.P = np.zeros((N_ERR, N_ERR))
+        self._tmp = np.zeros((N_ERR, N_ERR))
+        self._F = np.eye(N_ERR)
+        self._F_flat = self._F.reshape(-1)
+        self._P_diag = self.P.reshape(-1)[:: N_ERR + 1]  # writable view of the diagonal
+        self._q_diag = np.zeros(N_ERR)
+        self._q_dt = -1.0
+
+    def reset(self, variances: np.ndarray) -> None:
+        self.P[...] = 0.0
+        self._P_diag[:] = variances
+
+    @property
+    def diag(self) -> np.ndarray:
+        return self._P_diag.copy()
+
+    def _process_noise(self, dt_s: float) -> np.ndarray:
+        if dt_s != self._q_dt:
+            sg, sa, sbg, sba, sbb = self._sig
+            q = self._q_diag
+            q[:] = 0.0
+            # White rate/force noise integrates to an angle/velocity error of σ·dt per sample;
+            # both are isotropic, so rotating them into NED leaves them diagonal.
+            q[ATT] = (sg * dt_s) ** 2
+            q[VEL] = (sa * dt_s) ** 2
+            # Bias random walks are densities: their variance grows linearly with time.
+            q[GBIAS] = sbg * sbg * dt_s
+            q[ABIAS] = sba * sba * dt_s
+            q[BBIAS] = sbb * sbb * dt_s
+            self._q_dt = dt_s
+        return self._q_diag
+
+    def predict(self, dcm: list, force_ned: tuple, dt_s: float) -> None:
+        """P ← F P Fᵀ + Q for one interval, linearised about the nominal attitude ``dcm``
+        (body→NED, nested lists) and specific force ``force_ned`` (NED, gravity excluded).
+
+        Continuous-time error dynamics (first-order discretisation, F = I + A·dt):
+            δθ' = −R δb_g      δv' = −[R f]× δθ − R δb_a      δp' = δv
+        """
+        m = -dt_s
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = dcm
+        fn, fe, fd = force_ned
+        rd = [r00 * m, r01 * m, r02 * m, r10 * m, r11 * m, r12 * m, r20 * m, r21 * m, r22 * m]
+        # −[f]×·dt, row-major.
+        sk = [0.0, fd * dt_s, -fe * dt_s,
+              -fd * dt_s, 0.0, fn * dt_s,
+              fe * dt_s, -fn * dt_s, 0.0]
+        self._F_flat[_F_STEP_IDX] = rd + sk + rd + [dt_s, dt_s, dt_s]
+        f, p, t = self._F, self.P, self._tmp
+        np.matmul(f, p, out=t)
+        np.matmul(t, f.T, out=p)
+        # Rounding makes F P Fᵀ drift from symmetric; re-symmetrise before it can grow.
+        np.add(p, p.T, out=t)
+        np.multiply(t, 0.5, out=p)
+        self._P_diag += self._process_noise(dt_s)
+
+    def innovation_variance(self, idx: np.ndarray, r_var: np.ndarray) -> np.ndarray:
+        """H P Hᵀ + R on the diagonal, for measurements that observe states ``idx`` directly."""
+        return self._P_diag[idx] + r_var
+
+    def fuse_scalar(self, idx: np.ndarray, coef: np.ndarray, innov: float, r_var: float,
+                    gate_sd: float) -> tuple[float, np.ndarray | None]:
+        """One scalar measurement with Jacobian H (nonzero ``coef`` at ``idx``).
+
+        Returns (test ratio, error-state correction); the correction is None — and P is left
+        untouched — when the test ratio innov²/(gate²·S) exceeds 1 or S is not usable.
+        """
+        pht = self.P[:, idx] @ coef
+        s = float(pht[idx] @ coef) + r_var
+        if not (s > 0.0) or not np.isfinite(s):
+            return float("inf"), None
+        ratio = innov * innov / (gate_sd * gate_sd * s)
+        if not (ratio <= 1.0):
+            return ratio, None
+        # P − K S Kᵀ with K = P Hᵀ / S: written as an outer product it stays exactly symmetric.
+        np.multiply.outer(pht, pht * (1.0 / s), out=self._tmp)
+        self.P -= self._tmp
+        self._floor()
+        return ratio, pht * (innov / s)
+
+    def fuse_direct(self, idx: np.ndarray, innov: np.ndarray, r_var: np.ndarray) -> np.ndarray:
+        """Jointly fuse measurements of states ``idx`` (H is a selection); no gating here,
+        the caller gates per measurement group. Returns the error-state correction."""
+        pht = self.P[:, idx]                       # P Hᵀ, 16×k
+        s = pht[idx, :]                            # H P Hᵀ, k×k
+        s.reshape(-1)[:: len(idx) + 1] += r_var
+        k_t = np.linalg.solve(s, pht.T)            # Kᵀ = S⁻¹ H P
+        dx = innov @ k_t
+        self.P -= pht @ k_t
+        p, t = self.P, self._tmp
+        np.add(p, p.T, out=t)
+        np.multiply(t, 0.5, out=p)
+        self._floor()
+        return dx
+
+    def reset_states(self, idx: np.ndarray, variances: np.ndarray) -> None:
+        """Forget what is known about states ``idx``: no correlation, given variances."""
+        self.P[idx, :] = 0.0
+        self.P[:, idx] = 0.0
+        self._P_diag[idx] = variances
+
+    def _floor(self) -> None:
+        np.maximum(self._P_diag, _VAR_FLOOR, out=self._P_diag)
+

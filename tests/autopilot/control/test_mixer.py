@@ -1,0 +1,151 @@
+"""Mixer signs against PX4 quad-X order and saturation priorities, hand-worked for quad_x_450.
+
+PX4 quad-X (airframe 4001): motor 1 front-right CCW, 2 rear-left CCW, 3 front-left CW,
+4 rear-right CW; arms at |x| = |y| = 0.159 m, d/b = 1.45e-7 / 9.08e-6 = 0.0159692 m,
+T_max = 9.08e-6 · 900² = 7.3548 N per rotor.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.control.mixer import Mixer, MixerParams, effectiveness_matrix
+from quadsitl.airframe import GRAVITY_MPS2 as G
+
+T_MAX = 9.08e-6 * 900.0 ** 2
+ARM = 0.159
+K = 1.45e-7 / 9.08e-6
+HOVER_N = 1.5 * G
+M1, M2, M3, M4 = range(4)
+
+
+@pytest.fixture
+def mixer(airframe):
+    return Mixer(airframe)
+
+
+def deltas(st):
+    return np.asarray(st.rotor_thrust_n) - HOVER_N / 4
+
+
+def test_airframe_is_px4_quad_x(airframe):
+    placements = [(r.x_m > 0, r.y_m > 0, r.spin) for r in airframe.rotors]
+    assert placements == [(True, True, "ccw"), (False, False, "ccw"),
+                          (True, False, "cw"), (False, True, "cw")]
+
+
+def test_pure_thrust_is_equal_on_all_rotors(mixer):
+    st = mixer.update(HOVER_N, (0.0, 0.0, 0.0))
+    assert st.rotor_thrust_n == pytest.approx([HOVER_N / 4] * 4)
+    # 3.67749 N of 7.3548 N → sqrt(0.5) = 0.70711
+    assert st.motor_cmd == pytest.approx([math.sqrt(HOVER_N / 4 / T_MAX)] * 4)
+    assert st.motor_cmd[0] == pytest.approx(0.70711, abs=1e-5)
+
+
+def test_positive_roll_raises_left_motors_2_and_3(mixer):
+    st = mixer.update(HOVER_N, (0.1, 0.0, 0.0))
+    d = 0.1 / (4 * ARM)   # 0.157233 N
+    assert deltas(st) == pytest.approx([-d, +d, +d, -d])
+    assert st.torque_frd_nm == pytest.approx((0.1, 0.0, 0.0), abs=1e-12)
+
+
+def test_positive_pitch_raises_front_motors_1_and_3(mixer):
+    st = mixer.update(HOVER_N, (0.0, 0.1, 0.0))
+    d = 0.1 / (4 * ARM)
+    assert deltas(st) == pytest.approx([+d, -d, +d, -d])
+
+
+def test_positive_yaw_raises_ccw_motors_1_and_2(mixer):
+    st = mixer.update(HOVER_N, (0.0, 0.0, 0.01))
+    d = 0.01 / (4 * K)    # 0.156550 N
+    assert d == pytest.approx(0.156550, abs=1e-6)
+    assert deltas(st) == pytest.approx([+d, +d, -d, -d])
+    assert st.torque_frd_nm == pytest.approx((0.0, 0.0, 0.01), abs=1e-12)
+
+
+def test_allocation_inverts_the_effectiveness(airframe, mixer):
+    b = effectiveness_matrix(airframe)
+    assert b @ mixer.allocation == pytest.approx(np.eye(4))
+    demand = (15.0, 0.05, -0.08, 0.02)
+    st = mixer.update(demand[0], demand[1:])
+    assert (st.thrust_n, *st.torque_frd_nm) == pytest.approx(demand)
+    assert st.sat_pos == (False, False, False) and st.sat_neg == (False, False, False)
+    assert not st.thrust_sat_hi and not st.thrust_sat_lo
+
+
+def test_command_is_sqrt_of_thrust_fraction(mixer):
+    st = mixer.update(4 * 0.25 * T_MAX, (0.0, 0.0, 0.0))
+    assert st.motor_cmd == pytest.approx([0.5] * 4)
+    assert mixer.thrust_to_command(T_MAX) == 1.0
+    assert mixer.thrust_to_command(-1.0) == 0.0
+
+
+def test_high_collective_with_big_roll_keeps_roll_and_drops_collective(mixer):
+    # 7 N per rotor + roll 1 N·m (±1.57233 N): the left rotors would need 8.57 N > 7.3548 N
+    st = mixer.update(28.0, (1.0, 0.0, 0.0))
+    d = 1.0 / (4 * ARM)
+    assert st.torque_frd_nm == pytest.approx((1.0, 0.0, 0.0), abs=1e-9)
+    assert st.rotor_thrust_n == pytest.approx([T_MAX - 2 * d, T_MAX, T_MAX, T_MAX - 2 * d])
+    # collective drops to 4·T_max − 4·d = 23.1299 N
+    assert st.thrust_n == pytest.approx(4 * T_MAX - 4 * d)
+    assert st.thrust_n == pytest.approx(23.1299, abs=1e-4)
+    assert st.thrust_sat_hi
+    assert st.sat_pos == (False, False, False) and st.sat_neg == (False, False, False)
+
+
+def test_airmode_off_never_raises_thrust_so_low_collective_cuts_roll(airframe):
+    mixer = Mixer(airframe, MixerParams(airmode=0))
+    # 1 N per rotor and roll ±1.57233 N per rotor: the right rotors would go negative
+    st = mixer.update(4.0, (1.0, 0.0, 0.0))
+    assert st.thrust_n <= 4.0 + 1e-9
+    assert 0.0 < st.torque_frd_nm[0] < 1.0
+    assert st.sat_pos[0]
+    # with roll/pitch airmode the collective is raised instead and the roll is delivered
+    air = Mixer(airframe, MixerParams(airmode=1))
+    st = air.update(4.0, (1.0, 0.0, 0.0))
+    assert st.torque_frd_nm[0] == pytest.approx(1.0)
+    assert st.thrust_sat_lo and st.thrust_n == pytest.approx(4 * 1.0 / (4 * ARM) * 2)
+
+
+def test_yaw_is_cut_first_to_keep_roll(mixer):
+    # hover thrust, roll 1 N·m, yaw 0.5 N·m (would need ±7.8 N per rotor)
+    st = mixer.update(HOVER_N, (1.0, 0.0, 0.5))
+    assert st.torque_frd_nm[0] == pytest.approx(1.0, abs=1e-9)
+    assert st.torque_frd_nm[1] == pytest.approx(0.0, abs=1e-9)
+    assert 0.0 < st.torque_frd_nm[2] < 0.5
+    assert st.sat_pos == (False, False, True)
+    assert all(0.0 <= t <= T_MAX for t in st.rotor_thrust_n)
+    assert st.thrust_n == pytest.approx(HOVER_N, abs=1e-9)
+
+
+def test_yaw_cut_at_high_collective_before_roll_and_pitch(mixer):
+    st = mixer.update(26.0, (0.4, -0.4, -0.3))
+    assert st.torque_frd_nm[:2] == pytest.approx((0.4, -0.4), abs=1e-9)
+    assert -0.3 < st.torque_frd_nm[2] <= 0.0
+    assert st.sat_neg[2] and not st.sat_neg[1] and not st.sat_pos[0]
+    assert all(0.0 <= t <= T_MAX + 1e-12 for t in st.rotor_thrust_n)
+
+
+def test_disarmed_gives_all_zeros(mixer):
+    st = mixer.update(HOVER_N, (0.1, 0.1, 0.1), armed=False)
+    assert st.motor_cmd == (0.0, 0.0, 0.0, 0.0) and not st.armed
+
+
+@pytest.mark.parametrize("thrust, torque", [
+    (math.nan, (0.0, 0.0, 0.0)), (HOVER_N, (0.0, math.inf, 0.0)), (-math.inf, (0.0, 0.0, 0.0)),
+])
+def test_non_finite_demand_gives_zeros_and_flag(mixer, thrust, torque):
+    st = mixer.update(thrust, torque)
+    assert st.motor_cmd == (0.0, 0.0, 0.0, 0.0)
+    assert not st.valid
+
+
+def test_commands_always_within_unit_interval(mixer):
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        f = rng.uniform(-5.0, 40.0)
+        tq = rng.normal(0.0, 1.0, 3) * np.array([2.0, 2.0, 0.5])
+        st = mixer.update(f, tuple(tq))
+        assert all(0.0 <= c <= 1.0 for c in st.motor_cmd)

@@ -1,0 +1,80 @@
+"""Shared fixtures: free loopback ports and real simulator processes."""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+_next_instance = [20 + (os.getpid() % 40)]
+
+
+def free_instance() -> int:
+    """A vehicle instance whose default ports (4560+i, 14600+i, 14580+i, 18570+i) are free."""
+    for _ in range(200):
+        i = _next_instance[0]
+        _next_instance[0] = 20 + (i - 19) % 180
+        if all(_port_free(base + i) for base in (4560, 14600, 14580, 18570)):
+            return i
+    raise RuntimeError("no free vehicle instance")
+
+
+class Proc:
+    """A child process whose output is collected, stopped (and reaped) at teardown."""
+
+    def __init__(self, args: list[str]):
+        self.args = args
+        self.popen = subprocess.Popen([sys.executable, *args], cwd=REPO, stdout=subprocess.PIPE,
+                                      stderr=subprocess.STDOUT, text=True)
+
+    def stop(self, sig=None, timeout: float = 10.0) -> tuple[int, str]:
+        if self.popen.poll() is None:
+            if sig is None:
+                self.popen.terminate()
+            else:
+                self.popen.send_signal(sig)
+        try:
+            out, _ = self.popen.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            out, _ = self.popen.communicate()
+        return self.popen.returncode, out
+
+
+@pytest.fixture
+def spawn():
+    procs: list[Proc] = []
+
+    def start(*args: str) -> Proc:
+        p = Proc(list(args))
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        p.stop()
+
+
+def wait_for(predicate, timeout_s: float = 10.0, interval_s: float = 0.01):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(interval_s)
+    return predicate()
