@@ -9,6 +9,7 @@ long the autopilot took to start; the last HIL_SENSOR is repeated meanwhile.
 from __future__ import annotations
 
 import math
+import os
 import select
 import time
 from dataclasses import dataclass, field
@@ -58,6 +59,7 @@ class SimConfig:
     battery_rate_hz: float = 5.0
     duration_s: float | None = None     # stop after this much simulated time
     resend_s: float = 0.2               # wall time before the last HIL_SENSOR is sent again
+    spin_s: float = 0.0005              # busy-poll for the answer this long before sleeping
     params: dict[str, float] = field(default_factory=dict)
     initial_yaw_rad: float = 0.0
 
@@ -121,6 +123,7 @@ class SimulatorNode:
                                               SIM_COMPONENT_ID), self.store)
         self.pacer = Pacer(cfg.speed)
         self.stop_requested = False
+        self._spin_s = cfg.spin_s if len(os.sched_getaffinity(0)) > 1 else 0.0
 
     # ---- sensors out -------------------------------------------------------------------
     def _send_sensors(self) -> None:
@@ -245,6 +248,8 @@ class SimulatorNode:
         if not self.lockstep and self.got_first_actuator:
             self._handle(self.hil.receive())
             return
+        if self._spin_s > 0.0 and self._spin_for_controls():
+            return
         last_send = time.monotonic()  # link timer, not simulated time
         hil_sock, ctl_sock = self.hil.sock, self.control.link.sock
         fds = [hil_sock, ctl_sock]
@@ -261,6 +266,16 @@ class SimulatorNode:
                 last_send = time.monotonic()
                 self.stats.resends += 1
                 self.hil.send(self._last_sensor_msg)
+
+    def _spin_for_controls(self) -> bool:
+        """Poll briefly before sleeping: waking a process on another core costs far more than
+        the answer usually takes (measured in bench/sim_speed.py). Only with a core to spare."""
+        deadline = time.perf_counter() + self._spin_s
+        while time.perf_counter() < deadline:
+            msgs = self.hil.receive(max_datagrams=1)
+            if msgs and self._handle(msgs) and (self.lockstep or not self.got_first_actuator):
+                return True
+        return False
 
     # ---- physics -----------------------------------------------------------------------
     def _advance(self) -> None:

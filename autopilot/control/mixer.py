@@ -13,8 +13,9 @@ desaturation in thrust space with rotor thrust bounds [0, b·ω_max²]:
 
 - MC_AIRMODE = 0 (default, PX4's "airmode disabled"): mix thrust + roll + pitch; shift the
   collective *down only* until no rotor exceeds its maximum; reduce roll, then pitch, if rotors are
-  still out of range; add yaw, reduce yaw (with 15 % headroom above the maximum as PX4) and finally
-  shift the collective down again. Roll/pitch authority therefore beats collective thrust, which
+  still out of range; add yaw, reduce yaw (with 15 % headroom above the maximum as PX4), shift
+  the collective down again, and (beyond PX4) reduce yaw once more within the true bounds so that
+  the final clip does not cost roll/pitch. Roll/pitch authority therefore beats collective thrust, which
   beats yaw, and yaw is the first demand to be cut.
 - MC_AIRMODE = 1 (roll/pitch airmode): the collective may also be raised to keep roll/pitch.
 
@@ -172,6 +173,9 @@ class Mixer:
         act = [a + c * tz for a, c in zip(act, cy)]
         act = self._desaturate(act, cy, th_y, hi * (1.0 + _YAW_HEADROOM))
         act = self._desaturate(act, ct, th_t, hi, reduce_only=True)
+        # Not in PX4: if that pushed a rotor below zero, give up more yaw rather than let the
+        # final clip eat into roll/pitch.
+        act = self._desaturate(act, cy, th_y, hi)
         act = [0.0 if not a > 0.0 else (hi if a > hi else a) for a in act]
         inv = 1.0 / hi
         cmd = tuple(math.sqrt(a * inv) for a in act)

@@ -77,6 +77,33 @@ class RigidBodyAttitude:
             self.w = [p + h * dp, q_ + h * dq, r + h * dr]
 
 
+class Quadrotor6Dof(RigidBodyAttitude):
+    """RigidBodyAttitude plus translation: a = R·(0, 0, −ΣT)/m + g + disturbance, no ground."""
+
+    def __init__(self, airframe=None, pos=(0.0, 0.0, 0.0), **kw):
+        super().__init__(airframe, **kw)
+        self.m = self.af.body.mass_kg
+        self.pos = list(pos)
+        self.vel = [0.0, 0.0, 0.0]
+        self.disturbance_mps2 = (0.0, 0.0, 0.0)
+
+    def step(self, cmd, dt):
+        super().step(cmd, dt)
+        w, x, y, z = self.q
+        f = self.thrust_n() / self.m
+        acc = (-(2 * (x * z + w * y)) * f, -(2 * (y * z - w * x)) * f,
+               -(1 - 2 * (x * x + y * y)) * f + GRAVITY_MPS2)
+        for i in range(3):
+            a = acc[i] + self.disturbance_mps2[i]
+            self.pos[i] += self.vel[i] * dt + 0.5 * a * dt * dt
+            self.vel[i] += a * dt
+
+
+@pytest.fixture
+def quadrotor():
+    return Quadrotor6Dof
+
+
 @pytest.fixture
 def airframe():
     return load_airframe()

@@ -61,9 +61,9 @@ def test_d_low_pass_first_order():
     rc = RateControl(params(rollrate_p=0.0, rollrate_i=0.0, rollrate_d=0.2, dgyro_cutoff_hz=30.0))
     rc.update((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), DT)
     st = rc.update((0.1, 0.0, 0.0), (0.0, 0.0, 0.0), DT)
-    # α = dt / (dt + 1/(2π·30)) = 0.004 / 0.0093052 = 0.429866; ω̇ = 25·α = 10.7467
+    # α = dt / (dt + 1/(2π·30)) = 0.004 / 0.0093052 = 0.429869; ω̇ = 25·α = 10.7467
     alpha = DT / (DT + 1.0 / (2.0 * math.pi * 30.0))
-    assert alpha == pytest.approx(0.429866, abs=1e-6)
+    assert alpha == pytest.approx(0.429869, abs=1e-6)
     assert st.ang_acc_frd_radps2[0] == pytest.approx(25.0 * alpha)
     assert st.ang_acc_sp_frd_radps2[0] == pytest.approx(-0.2 * 25.0 * alpha)
 

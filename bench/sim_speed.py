@@ -1,0 +1,102 @@
+"""Simulator speed, measured side by side in one run.
+
+1. physics steps/s of the compiled RK4 stepper alone (4 × 1 kHz substeps per 250 Hz tick);
+2. lockstep round trips/s: the real simulator process at --speed max against a trivial
+   pymavlink responder that answers every HIL_SENSOR with HIL_ACTUATOR_CONTROLS, both pinned to
+   one core (the contract's target: ≥ 5,000/s = 20× real time at 250 Hz) and unpinned.
+
+Usage: python bench/sim_speed.py [--seconds S]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from quadsitl.airframe import load_airframe  # noqa: E402
+from simulator.dynamics import IU_CMD, IU_EFF, Stepper, resting_state  # noqa: E402
+
+INSTANCE = 90
+TICK_HZ = 250.0
+
+
+def physics_steps_per_s(seconds: float) -> float:
+    af = load_airframe()
+    s = Stepper(af, 1.0 / TICK_HZ, 4)
+    s.x[:] = resting_state(af)
+    s.u[IU_EFF] = 1.0
+    s.u[IU_CMD] = 0.72
+    n = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for _ in range(1000):
+            s.step()
+        n += 1000
+    return n / (time.perf_counter() - t0)
+
+
+def lockstep_round_trips_per_s(seconds: float, core: int | None) -> tuple[float, float]:
+    """(round trips per wall second, simulated seconds per wall second)."""
+    port = 4560 + INSTANCE
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    sock.settimeout(10.0)
+    pin = ["taskset", "-c", str(core)] if core is not None else []
+    if core is not None:
+        os.sched_setaffinity(0, {core})
+    sim = subprocess.Popen(pin + [sys.executable, "-m", "simulator", "--instance", str(INSTANCE),
+                                  "--speed", "max", "--quiet"], cwd=REPO)
+    mav = mavlink2.MAVLink(None, srcSystem=1 + INSTANCE, srcComponent=1)
+    controls = [0.0] * 16
+    trips = 0
+    first_us = last_us = None
+    t_start = None
+    try:
+        while True:
+            data, addr = sock.recvfrom(65535)
+            for m in mav.parse_buffer(data) or []:
+                if m.get_type() != "HIL_SENSOR":
+                    continue
+                sock.sendto(mavlink2.MAVLink_hil_actuator_controls_message(
+                    m.time_usec, controls, 1, 1).pack(mav), addr)
+                if t_start is None:
+                    t_start, first_us = time.perf_counter(), m.time_usec
+                else:
+                    trips += 1
+                last_us = m.time_usec
+            if t_start is not None and time.perf_counter() - t_start >= seconds:
+                break
+        wall = time.perf_counter() - t_start
+    finally:
+        sim.terminate()
+        sim.wait(10)
+        sock.close()
+        os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+    return trips / wall, (last_us - first_us) * 1e-6 / wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0, help="wall seconds per measurement")
+    args = ap.parse_args()
+    steps = physics_steps_per_s(args.seconds)
+    one_core, one_core_rt = lockstep_round_trips_per_s(args.seconds, core=0)
+    two_core, two_core_rt = lockstep_round_trips_per_s(args.seconds, core=None)
+    print(f"{'measurement':<46}{'per second':>12}{'× real time':>13}")
+    print(f"{'physics steps alone (4×RK4 at 1 kHz each)':<46}{steps:>12,.0f}{steps / TICK_HZ:>13.1f}")
+    print(f"{'lockstep round trips, both on one core':<46}{one_core:>12,.0f}{one_core_rt:>13.1f}")
+    print(f"{'lockstep round trips, unpinned (2 cores)':<46}{two_core:>12,.0f}{two_core_rt:>13.1f}")
+    print(f"round trip / physics step cost ratio (one core): {steps / one_core:.1f}")
+    print(f"target ≥ 5,000 round trips/s on one core: {'met' if one_core >= 5000 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
