@@ -84,3 +84,51 @@ def from_mapping(cls, values: dict[str, float]):
     if unknown:
         raise ParamError(f"unknown parameter(s) {', '.join(unknown)}")
     return cls(**{table[k].field_name: table[k].check(v) for k, v in values.items()})
+
+
+class ParamStore:
+    """Live values of several components' parameter dataclasses, settable by MAVLink name.
+
+    Each component's current (frozen) dataclass is an attribute named by its key, so the code
+    that uses a component reads ``store.<key>.<field>`` and always sees the latest value.
+    """
+
+    def __init__(self, components: dict[str, type]):
+        self._owner: dict[str, tuple[str, ParamSpec]] = {}
+        for key, cls in components.items():
+            setattr(self, key, cls())
+            for name, spec in param_table(cls).items():
+                if name in self._owner:
+                    raise ValueError(f"parameter {name} declared twice")
+                self._owner[name] = (key, spec)
+        self.names = sorted(self._owner)
+        self._index = {n: i for i, n in enumerate(self.names)}
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._owner
+
+    def index(self, name: str) -> int:
+        return self._index[name]
+
+    def spec(self, name: str) -> ParamSpec:
+        if name not in self._owner:
+            raise ParamError(f"unknown parameter {name}")
+        return self._owner[name][1]
+
+    def get(self, name: str) -> float:
+        if name not in self._owner:
+            raise ParamError(f"unknown parameter {name}")
+        key, spec = self._owner[name]
+        return getattr(getattr(self, key), spec.field_name)
+
+    def set(self, name: str, value: float) -> float | int:
+        """Apply a value; raises ParamError (and changes nothing) if it is unknown or invalid."""
+        if name not in self._owner:
+            raise ParamError(f"unknown parameter {name}")
+        key, spec = self._owner[name]
+        checked = spec.check(value)
+        setattr(self, key, replace(getattr(self, key), **{spec.field_name: checked}))
+        return checked
+
+    def values(self) -> dict[str, float]:
+        return {n: self.get(n) for n in self.names}

@@ -23,7 +23,7 @@ class ControlLink:
         self.rejected_sets = 0
 
     def _param_value(self, name: str) -> None:
-        idx = self.store.names.index(name)
+        idx = self.store.index(name)
         self.link.send(mavlink2.MAVLink_param_value_message(
             name.encode(), float(self.store.get(name)), mavlink2.MAV_PARAM_TYPE_REAL32,
             len(self.store.names), idx))

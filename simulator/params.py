@@ -6,9 +6,9 @@ Defaults are close to a Pixhawk-class IMU (ICM-2060x) and a u-blox M8/M9-class G
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
-from quadsitl.paramspec import ParamError, ParamSpec, param, param_table
+from quadsitl.paramspec import ParamStore, param
 
 
 @dataclass(frozen=True)
@@ -109,39 +109,8 @@ COMPONENTS = {
 }
 
 
-class SimParamStore:
-    """Live parameter values, one frozen dataclass per component, settable by MAVLink name."""
+class SimParamStore(ParamStore):
+    """Live simulator parameters: ``store.imu``, ``store.gps``, … by component."""
 
     def __init__(self) -> None:
-        self.imu = ImuParams()
-        self.mag = MagParams()
-        self.baro = BaroParams()
-        self.gps = GpsParams()
-        self.env = EnvironmentParams()
-        self.propulsion = PropulsionParams()
-        self.battery = BatteryParams()
-        self._owner: dict[str, tuple[str, ParamSpec]] = {}
-        for comp, cls in COMPONENTS.items():
-            for name, spec in param_table(cls).items():
-                self._owner[name] = (comp, spec)
-        self.names = sorted(self._owner)
-
-    def spec(self, name: str) -> ParamSpec:
-        if name not in self._owner:
-            raise ParamError(f"unknown parameter {name}")
-        return self._owner[name][1]
-
-    def get(self, name: str) -> float:
-        comp, spec = self._owner.get(name, (None, None))
-        if comp is None:
-            raise ParamError(f"unknown parameter {name}")
-        return getattr(getattr(self, comp), spec.field_name)
-
-    def set(self, name: str, value: float) -> float:
-        """Apply a value; raises ParamError (and changes nothing) if it is unknown or invalid."""
-        comp, spec = self._owner.get(name, (None, None))
-        if comp is None:
-            raise ParamError(f"unknown parameter {name}")
-        checked = spec.check(value)
-        setattr(self, comp, replace(getattr(self, comp), **{spec.field_name: checked}))
-        return checked
+        super().__init__(COMPONENTS)

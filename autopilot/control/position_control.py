@@ -191,7 +191,8 @@ class PositionControl:
     def params(self, p: PositionControlParams) -> None:
         """Swap parameters in flight (integrators and filters are kept)."""
         self._p = p
-        self._tilt_max_rad = math.radians(p.tiltmax_air_deg)
+        tilt = math.radians(p.tiltmax_air_deg)
+        self._cos_tilt_max, self._sin_tilt_max = math.cos(tilt), math.sin(tilt)
         self._hover = p.thr_hover
 
     @property
@@ -226,19 +227,19 @@ class PositionControl:
         else:
             inv = 1.0 / math.sqrt(n2)
             bx, by, bz = bx * inv, by * inv, bz * inv
-        # limitTilt(body_z, (0, 0, 1), MPC_TILTMAX_AIR)
-        angle = math.acos(1.0 if bz > 1.0 else -1.0 if bz < -1.0 else bz)
-        tilt_limited = angle > self._tilt_max_rad
+        # limitTilt(body_z, (0, 0, 1), MPC_TILTMAX_AIR). Unlike PX4 the vector is rebuilt only
+        # when the limit is active: PX4's "rejection ≈ 0 → x axis" corner case would otherwise
+        # redirect tiny tilts (|a_xy| < 3 mm/s²) along x.
+        tilt_limited = bz < self._cos_tilt_max
         if tilt_limited:
-            angle = self._tilt_max_rad
-        rn2 = bx * bx + by * by
-        if rn2 < _FLT_EPS:
-            rx, ry = 1.0, 0.0
-        else:
-            inv = 1.0 / math.sqrt(rn2)
-            rx, ry = bx * inv, by * inv
-        sa = math.sin(angle)
-        bx, by, bz = sa * rx, sa * ry, math.cos(angle)
+            rn2 = bx * bx + by * by
+            if rn2 < _FLT_EPS:
+                rx, ry = 1.0, 0.0
+            else:
+                inv = 1.0 / math.sqrt(rn2)
+                rx, ry = bx * inv, by * inv
+            sa = self._sin_tilt_max
+            bx, by, bz = sa * rx, sa * ry, self._cos_tilt_max
         thrust_ned_z = az * (hover / _G) - hover
         collective = thrust_ned_z / bz
         if collective > -p.thr_min:

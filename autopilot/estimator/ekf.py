@@ -32,6 +32,7 @@ from collections import deque
 
 import numpy as np
 
+from autopilot.estimator import fastquat
 from autopilot.estimator.alignment import GroundAlignment
 from autopilot.estimator.averaging import WindowAverager
 from autopilot.estimator.covariance import ErrorCovariance
@@ -44,7 +45,7 @@ from autopilot.estimator.state import (ABIAS, ATT, BBIAS, GBIAS, LIN_ABIAS, LIN_
                                        LIN_POS, LIN_VEL, N_ERR, N_LIN, POS, VEL)
 from autopilot.estimator.status import EkfCounters, EkfStatus, TestRatios
 from autopilot.estimator.strapdown import strapdown_step
-from quadsitl.rotation import dcm_from_quat, quat_from_rotvec, quat_multiply, quat_normalize
+from quadsitl.rotation import quat_normalize
 
 # IMU steps outside (0, this] are treated as a broken stream, not integrated.
 MAX_IMU_DT_S = 0.1
@@ -65,6 +66,8 @@ _IDX_GPS = np.array([POS.start, POS.start + 1, POS.start + 2, VEL.start, VEL.sta
                      VEL.start + 2])
 _IDX_POS_NE = np.array([POS.start, POS.start + 1])
 _IDX_VEL = np.arange(VEL.start, VEL.stop)
+_LIN_VEL_POS = slice(LIN_VEL.start, LIN_POS.stop)   # [vel, pos] are adjacent in lin
+assert LIN_POS.start == LIN_VEL.stop
 
 
 def _finite(*values: float) -> bool:
@@ -143,7 +146,7 @@ class Ekf:
         self._q = np.array([1.0, 0.0, 0.0, 0.0])
         self._lin[:] = 0.0
         self._cov.reset(np.zeros(N_ERR))
-        self._out.reset(self._q, np.zeros(3), np.zeros(3))
+        self._out.reset(self._q, np.zeros(6))
         self._counters = EkfCounters()
         self._ratios: dict[str, float] = {}
         self._gps_aided = False
@@ -174,7 +177,7 @@ class Ekf:
         var[ABIAS] = p.accel_bias_init_mps2 ** 2
         var[BBIAS] = p.baro_bias_init_m ** 2
         self._cov.reset(var)
-        self._out.reset(self._q, vel, pos)
+        self._out.reset(self._q, self._lin[:6])
         self._fake_hold_ne_m = pos[:2].copy()
         self._aligned = True
 
@@ -214,19 +217,15 @@ class Ekf:
     def _ekf_step(self, t: float, dt_s: float, gyro: np.ndarray, accel: np.ndarray,
                   index: int) -> None:
         lin = self._lin
-        q, vel, pos, dcm, force_ned = strapdown_step(
-            self._q, lin[LIN_VEL], lin[LIN_POS], gyro - lin[LIN_GBIAS], accel - lin[LIN_ABIAS],
-            dt_s)
-        self._q = q
-        lin[LIN_VEL] = vel
-        lin[LIN_POS] = pos
+        self._q, lin[_LIN_VEL_POS], dcm, force_ned = strapdown_step(
+            self._q, lin[_LIN_VEL_POS], gyro - lin[LIN_GBIAS], accel - lin[LIN_ABIAS], dt_s)
         self._cov.predict(dcm, force_ned, dt_s)
         self._ekf_time_s = t
         self._last_out_index = index
         self._fuse_due(0.5 * dt_s)
         self._check_aiding()
         p = self._params
-        self._out.correct(index, self._q, lin[LIN_VEL], lin[LIN_POS], dt_s, self._horizon_s,
+        self._out.correct(index, self._q, lin[_LIN_VEL_POS], dt_s, self._horizon_s,
                           p.vel_tau_s, p.pos_tau_s)
 
     # ------------------------------------------------------------------ measurement intake
@@ -268,8 +267,8 @@ class Ekf:
         if self._ekf_time_s is not None and not self._imu_fifo:
             # The EKF is not behind (zero horizon): fuse now, and let the output see it.
             if self._fuse_due(LATE_TOLERANCE_S):
-                self._out.correct(self._last_out_index, self._q, self._lin[LIN_VEL],
-                                  self._lin[LIN_POS], 0.0, 0.0, 1.0, 1.0)
+                self._out.correct(self._last_out_index, self._q, self._lin[_LIN_VEL_POS],
+                                  0.0, 0.0, 1.0, 1.0)
 
     def _fuse_due(self, tolerance_s: float) -> bool:
         """Fuse every queued measurement valid at or before the EKF time (+ tolerance)."""
@@ -288,10 +287,15 @@ class Ekf:
 
     # ------------------------------------------------------------------ fusion
     def _inject(self, dx: np.ndarray) -> None:
-        self._q = quat_normalize(quat_multiply(quat_from_rotvec(dx[ATT]), self._q))
-        self._lin += dx[3:]
+        """Apply an error-state correction to the nominal state (the error is then zero)."""
+        x, y, z = dx[ATT].tolist()
+        self._q = np.array(fastquat.normalized(fastquat.mul(fastquat.exp_rotvec(x, y, z),
+                                                            self._q.tolist())))
+        lin = self._lin
+        lin += dx[3:]
         lim = self._params.accel_bias_lim_mps2
-        np.clip(self._lin[LIN_ABIAS], -lim, lim, out=self._lin[LIN_ABIAS])
+        if max(map(abs, lin[LIN_ABIAS].tolist())) > lim:
+            np.clip(lin[LIN_ABIAS], -lim, lim, out=lin[LIN_ABIAS])
 
     def _fuse_baro_now(self, item: tuple[float, int]) -> None:
         height_m, n = item
@@ -310,7 +314,7 @@ class Ekf:
     def _fuse_mag_now(self, item: tuple[np.ndarray, int]) -> None:
         field, n = item
         p = self._params
-        obs = heading_innovation(dcm_from_quat(self._q), field, self._declination_rad)
+        obs = heading_innovation(self._q, field, self._declination_rad)
         if obs is None:
             self._counters.mag_rejected += 1
             return
@@ -373,18 +377,16 @@ class Ekf:
         """Jump horizontal position and/or velocity to the fix, forgetting their correlations;
         the output predictor moves by the same step so the controllers see one clean jump."""
         lin = self._lin
-        dpos, dvel = np.zeros(3), np.zeros(3)
+        before = lin[_LIN_VEL_POS].copy()
         if pos:
-            dpos[:2] = s.pos_ned_m[:2] - lin[LIN_POS][:2]
             lin[LIN_POS.start:LIN_POS.start + 2] = s.pos_ned_m[:2]
             self._cov.reset_states(_IDX_POS_NE, np.array((r_h, r_h)))
             self._last_gps_pos_s = self._ekf_time_s
         if vel:
-            dvel[:] = s.vel_ned_mps - lin[LIN_VEL]
             lin[LIN_VEL] = s.vel_ned_mps
             self._cov.reset_states(_IDX_VEL, np.full(3, r_vel))
             self._last_gps_vel_s = self._ekf_time_s
-        self._out.shift(dvel, dpos)
+        self._out.shift(lin[_LIN_VEL_POS] - before)
         self._gps_aided = True
         self._counters.gps_resets += 1
 
