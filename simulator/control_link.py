@@ -12,7 +12,7 @@ import math
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadsitl.paramspec import ParamError
-from simulator.mavlink_io import MavlinkUdp
+from quadsitl.mavlink_udp import MavlinkUdp
 from simulator.params import SimParamStore
 
 

@@ -27,7 +27,7 @@ from simulator.dynamics import (IU_CMD, IU_EFF, IU_FORCE, IU_TORQUE, IU_WIND, IX
                                 IX_RATE, IX_ROTOR, IX_VEL, Stepper, derivative_function,
                                 resting_state)
 from simulator.environment import Environment
-from simulator.mavlink_io import SIM_COMPONENT_ID, MavlinkUdp, parse_endpoint
+from quadsitl.mavlink_udp import MavlinkUdp, parse_endpoint
 from simulator.pacer import Pacer
 from simulator.params import SimParamStore
 from simulator.sensors.baro import Barometer
@@ -42,6 +42,8 @@ FIELDS_MAG = 0x1C0
 FIELDS_BARO = (1 << 9) | (1 << 11) | (1 << 12)
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
 MODE_FLAG_ARMED = 128
+# MAVLink has no component id for a simulator; one of the user range marks ours.
+SIM_COMPONENT_ID = 51
 
 
 @dataclass

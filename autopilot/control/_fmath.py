@@ -3,7 +3,8 @@
 The cascade runs once per 250 Hz IMU sample and must cost well under 100 µs; numpy spends ~1 µs
 per call on 3-element arrays, plain float arithmetic ~30 ns per operation. Conventions are those
 of ``quadsitl.rotation`` (Hamilton, ``[w, x, y, z]``, q rotates body FRD → NED), which the tests
-check these helpers against.
+check these helpers against. AttitudeControl inlines the same formulas (quat_mul,
+quat_dcm_z, quat_world_z_in_body, quat_from_two_vectors) to save the call overhead.
 """
 from __future__ import annotations
 
@@ -32,8 +33,6 @@ def finite3(v) -> bool:
     return _isfinite(v[0]) and _isfinite(v[1]) and _isfinite(v[2])
 
 
-def clamp(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
 
 
 def quat_mul(a, b):
@@ -46,8 +45,6 @@ def quat_mul(a, b):
             aw * bz + ax * by - ay * bx + az * bw)
 
 
-def quat_conj(q):
-    return (q[0], -q[1], -q[2], -q[3])
 
 
 def quat_normalized(q):
@@ -60,12 +57,6 @@ def quat_normalized(q):
     return (w * inv, x * inv, y * inv, z * inv)
 
 
-def quat_canonical(q):
-    """The representative with w ≥ 0 (PX4's canonical(): first non-zero element positive)."""
-    if q[0] < 0.0 or (q[0] == 0.0 and (q[1] < 0.0 or (q[1] == 0.0 and
-                                       (q[2] < 0.0 or (q[2] == 0.0 and q[3] < 0.0))))):
-        return (-q[0], -q[1], -q[2], -q[3])
-    return q
 
 
 def quat_dcm_z(q):
@@ -129,11 +120,3 @@ def quat_from_axes(bx, by, bz):
     if w < 0.0:
         n = -n
     return (w / n, x / n, y / n, z / n)
-
-
-def lowpass_alpha(cutoff_hz: float, dt_s: float) -> float:
-    """Gain of a discrete first-order low-pass y += α(u − y); 1 (no filtering) if cutoff ≤ 0."""
-    if cutoff_hz <= 0.0:
-        return 1.0
-    rc = 1.0 / (2.0 * math.pi * cutoff_hz)
-    return dt_s / (dt_s + rc)

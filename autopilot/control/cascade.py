@@ -102,11 +102,13 @@ class CascadedPid:
 
     def update(self, state: VehicleState, setpoint: TrajectorySetpoint, dt_s: float,
                landed: bool = False, armed: bool = True) -> CascadeStatus:
-        """One IMU sample: motor commands and every intermediate setpoint."""
-        if not armed:
-            # PX4 resets the integrators while disarmed; outputs are zeros.
-            self.position.reset()
-            self.rate.reset_integral()
+        """One IMU sample: motor commands and every intermediate setpoint.
+
+        ``landed`` or ``armed=False`` reset and hold every integrator at zero (PX4); disarmed,
+        the mixer outputs zeros. ``dt_s`` not finite or ≤ 0: nothing integrates or
+        differentiates in this call."""
+        # PX4 resets the integrators while disarmed, as while landed; the mixer outputs zeros.
+        hold = landed or not armed
         q = quat4(state.q_wxyz)
         dt_ok = _isfinite(dt_s) and dt_s > 0.0
         if dt_ok:
@@ -118,15 +120,15 @@ class CascadedPid:
             yaw = yaw_from_quat(q)
             pst = self.position.update(state.pos_ned_m, state.vel_ned_mps, setpoint.pos_ned_m,
                                        setpoint.vel_ned_mps, setpoint.acc_ned_mps2,
-                                       setpoint.yaw_rad, yaw, self._pos_dt if dt_ok else dt_s,
-                                       landed, state.acc_ned_mps2)
+                                       setpoint.yaw_rad, yaw, self._pos_dt if self._pos_dt > 0.0 else dt_s,
+                                       hold, state.acc_ned_mps2)
             self._pos_dt = 0.0
         else:
             pst = self.position.status()
         yawspeed = setpoint.yaw_rate_radps
         ast = self.attitude.update(q, pst.q_sp_wxyz, yawspeed if _isfinite(yawspeed) else 0.0)
         mst_prev = self.mixer.status()
-        rst = self.rate.update(state.rates_frd_radps, ast.rates_sp_frd_radps, dt_s, landed,
+        rst = self.rate.update(state.rates_frd_radps, ast.rates_sp_frd_radps, dt_s, hold,
                                mst_prev.sat_pos, mst_prev.sat_neg)
         ix, iy, iz = self._inertia
         a = rst.ang_acc_sp_frd_radps2

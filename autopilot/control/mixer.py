@@ -135,6 +135,8 @@ class Mixer:
         return kmin + kmax
 
     def _desaturate(self, act, vec, thresh, hi, reduce_only=False):
+        if min(act) >= 0.0 and max(act) <= hi:
+            return act
         g = self._gain(act, vec, thresh, hi)
         if reduce_only and g > 0.0:
             return act

@@ -28,6 +28,11 @@ with a NaN position estimate) are rejected: the controller flags ``valid=False, 
 and flies PX4's failsafe setpoint instead (zero velocity where velocity is known, else level
 with a slight descent), so a non-finite value never reaches the attitude and thrust outputs.
 
+Differences from PX4, on purpose: MPC_ACC_HOR_MAX (a trajectory-generator limit in PX4) also
+limits the controller's horizontal acceleration output here; the horizontal integrator freezes
+under saturation instead of PX4's tracking anti-windup; the tilt limit does not redirect tiny
+tilts along x (see ``_acc_to_thrust``).
+
 Anti-windup: both integrators are clamped (QS_XY_VEL_I_LIM by norm, QS_Z_VEL_I_LIM) and an axis
 stops integrating while its output is saturated in the direction of its error (z: thrust at
 MPC_THR_MIN / MPC_THR_MAX or the vertical-priority limit; xy: MPC_ACC_HOR_MAX, tilt or thrust

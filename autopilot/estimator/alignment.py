@@ -57,8 +57,9 @@ class GroundAlignment:
         """Enough still IMU data and at least one magnetometer sample (heading needs it)."""
         return self._elapsed_s >= self._window_s - 1e-9 and self._n_mag > 0
 
-    def solve(self, declination_rad: float) -> tuple[np.ndarray, float | None]:
-        """(q_wxyz, baro height or None if no baro sample came)."""
+    def solve(self, declination_rad: float) -> tuple[np.ndarray, float | None, float]:
+        """(q_wxyz, baro height or None if no baro sample came, tan of the field's
+        inclination as levelled by the alignment)."""
         f = self._accel_sum / self._n_imu
         # At rest the accelerometer reads R(q)ᵀ·(0, 0, −g); invert for roll and pitch.
         roll = math.atan2(-f[1], -f[2])
@@ -67,4 +68,4 @@ class GroundAlignment:
         yaw = declination_rad - math.atan2(m_level[1], m_level[0])
         q = quat_from_euler(roll, pitch, yaw)
         height = self._baro_sum / self._n_baro if self._n_baro else None
-        return q, height
+        return q, height, float(m_level[2] / math.hypot(m_level[0], m_level[1]))

@@ -4,6 +4,8 @@ Every buffer is allocated once; the 250 Hz prediction writes into them in place.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from autopilot.estimator.state import ABIAS, ATT, BBIAS, GBIAS, N_ERR, VEL
@@ -88,22 +90,22 @@ class ErrorCovariance:
         """H P Hᵀ + R on the diagonal, for measurements that observe states ``idx`` directly."""
         return self._P_diag[idx] + r_var
 
-    def fuse_scalar(self, idx: np.ndarray, coef: np.ndarray, innov: float, r_var: float,
+    def fuse_scalar(self, h: np.ndarray, innov: float, r_var: float,
                     gate_sd: float) -> tuple[float, np.ndarray | None]:
-        """One scalar measurement with Jacobian H (nonzero ``coef`` at ``idx``).
+        """One scalar measurement with Jacobian row ``h`` (16,).
 
         Returns (test ratio, error-state correction); the correction is None — and P is left
         untouched — when the test ratio innov²/(gate²·S) exceeds 1 or S is not usable.
         """
-        pht = self.P[:, idx] @ coef
-        s = float(pht[idx] @ coef) + r_var
-        if not (s > 0.0) or not np.isfinite(s):
-            return float("inf"), None
+        pht = self.P @ h
+        s = float(h @ pht) + r_var
+        if not (s > 0.0) or not math.isfinite(s):
+            return math.inf, None
         ratio = innov * innov / (gate_sd * gate_sd * s)
         if not (ratio <= 1.0):
             return ratio, None
         # P − K S Kᵀ with K = P Hᵀ / S: written as an outer product it stays exactly symmetric.
-        np.multiply.outer(pht, pht * (1.0 / s), out=self._tmp)
+        np.multiply(pht[:, None], pht * (1.0 / s), out=self._tmp)
         self.P -= self._tmp
         self._floor()
         return ratio, pht * (innov / s)

@@ -56,16 +56,21 @@ LATE_TOLERANCE_S = 0.02
 INIT_VEL_STD_MPS = 0.5
 # Rate of the fake position hold while there is no GPS.
 FAKE_POS_INTERVAL_S = 0.2
+# Heading is fused only once the tilt 1σ (about N and E) is below 3° (PX4's tilt alignment).
+TILT_ALIGNED_VAR_RAD2 = math.radians(3.0) ** 2
+# tan(60°): the dip assumed for the heading Jacobian before anything better is known.
+DEFAULT_TAN_INCLINATION = math.sqrt(3.0)
 # A fix's vertical noise floor is this × EKF2_GPS_P_NOISE (as PX4).
 GPS_VERTICAL_FACTOR = 1.5
 
-_IDX_BARO = np.array([POS.start + 2, BBIAS])
-_COEF_BARO = np.array([-1.0, 1.0])   # baro height = −p_d + b_baro
-_IDX_ATT = np.arange(ATT.start, ATT.stop)
+_H_BARO = np.zeros(N_ERR)            # baro height = −p_d + b_baro
+_H_BARO[POS.start + 2] = -1.0
+_H_BARO[BBIAS] = 1.0
 _IDX_GPS = np.array([POS.start, POS.start + 1, POS.start + 2, VEL.start, VEL.start + 1,
                      VEL.start + 2])
 _IDX_POS_NE = np.array([POS.start, POS.start + 1])
 _IDX_VEL = np.arange(VEL.start, VEL.stop)
+_IDX_YAW = np.array([ATT.start + 2])
 _LIN_VEL_POS = slice(LIN_VEL.start, LIN_POS.stop)   # [vel, pos] are adjacent in lin
 assert LIN_POS.start == LIN_VEL.stop
 
@@ -86,9 +91,13 @@ class Ekf:
         self._params = params if params is not None else EkfParams()
         self._earth_field_ned_gauss: np.ndarray | None = None
         self._declination_rad = math.radians(self._params.mag_decl_deg)
+        # Dip of the field, for the heading Jacobian: from set_earth_field(), else measured at
+        # alignment; until then a mid-latitude value.
+        self._tan_inclination = DEFAULT_TAN_INCLINATION
         self._cov = self._make_covariance(self._params)
         self._out = OutputPredictor()
         self._lin = np.zeros(N_LIN)
+        self._h_heading = np.zeros(N_ERR)
         self.reset()
 
     # ------------------------------------------------------------------ configuration
@@ -113,6 +122,7 @@ class Ekf:
                              f"got {field_ned_gauss!r}")
         self._earth_field_ned_gauss = f
         self._declination_rad = math.atan2(f[1], f[0])
+        self._tan_inclination = f[2] / math.hypot(f[0], f[1])
 
     @property
     def declination_rad(self) -> float:
@@ -154,6 +164,7 @@ class Ekf:
         self._last_gps_vel_s = -math.inf
         self._fake_hold_ne_m = np.zeros(2)
         self._last_fake_s = -math.inf
+        self._last_heading_ok_s: float | None = None   # set by the first heading tried
         if q_wxyz is not None:
             q = np.array(q_wxyz, dtype=float)
             if q.shape != (4,) or not np.isfinite(q).all() or float(q @ q) == 0.0:
@@ -182,7 +193,9 @@ class Ekf:
         self._aligned = True
 
     def _align(self) -> None:
-        q, height_m = self._aligner.solve(self._declination_rad)
+        q, height_m, tan_incl = self._aligner.solve(self._declination_rad)
+        if self._earth_field_ned_gauss is None:
+            self._tan_inclination = tan_incl
         pos = np.array([0.0, 0.0, 0.0 if height_m is None else -height_m])
         self._start(q, pos, np.zeros(3), self._params.att_init_rad)
         self._ekf_time_s = self._time_s
@@ -302,8 +315,7 @@ class Ekf:
         p = self._params
         lin = self._lin
         innov = height_m - (-lin[LIN_POS.start + 2] + lin[LIN_BBIAS])
-        ratio, dx = self._cov.fuse_scalar(_IDX_BARO, _COEF_BARO, innov, p.baro_noise_m ** 2 / n,
-                                          p.baro_gate)
+        ratio, dx = self._cov.fuse_scalar(_H_BARO, innov, p.baro_noise_m ** 2 / n, p.baro_gate)
         self._ratios["baro"] = ratio
         if dx is None:
             self._counters.baro_rejected += 1
@@ -314,19 +326,44 @@ class Ekf:
     def _fuse_mag_now(self, item: tuple[np.ndarray, int]) -> None:
         field, n = item
         p = self._params
-        obs = heading_innovation(self._q, field, self._declination_rad)
+        if self._last_heading_ok_s is None:
+            self._last_heading_ok_s = self._ekf_time_s
+        d = self._cov.P
+        if max(d[0, 0], d[1, 1]) > TILT_ALIGNED_VAR_RAD2:
+            # Levelling the field with a tilt that may be tens of degrees off gives a heading
+            # that is off by more (×tan I), and one such fusion can lock yaw onto it. Wait
+            # for GPS velocity to settle the tilt first, as PX4 waits for tilt alignment.
+            self._last_heading_ok_s = self._ekf_time_s
+            return
+        obs = heading_innovation(self._q, field, self._declination_rad, self._tan_inclination)
         if obs is None:
             self._counters.mag_rejected += 1
             return
         innov, jac = obs
-        ratio, dx = self._cov.fuse_scalar(_IDX_ATT, jac, innov, p.heading_noise_rad ** 2 / n,
-                                          p.heading_gate)
+        h = self._h_heading
+        h[ATT] = jac
+        r_var = p.heading_noise_rad ** 2 / n
+        ratio, dx = self._cov.fuse_scalar(h, innov, r_var, p.heading_gate)
         self._ratios["heading"] = ratio
-        if dx is None:
-            self._counters.mag_rejected += 1
-        else:
+        if dx is not None:
             self._inject(dx)
             self._counters.mag_fused += 1
+            self._last_heading_ok_s = self._ekf_time_s
+            return
+        self._counters.mag_rejected += 1
+        if self._ekf_time_s - self._last_heading_ok_s > p.heading_reset_s:
+            self._reset_yaw(innov, r_var)
+
+    def _reset_yaw(self, dyaw_rad: float, var_rad2: float) -> None:
+        """Turn the attitude about the NED down axis onto the magnetometer heading: when every
+        heading has failed its gate for a while, the yaw estimate (with a variance too small
+        to ever accept the truth again) is what is wrong, not the magnetometer."""
+        dq = fastquat.exp_rotvec(0.0, 0.0, dyaw_rad)
+        self._q = np.array(fastquat.normalized(fastquat.mul(dq, self._q.tolist())))
+        self._cov.reset_states(_IDX_YAW, np.array((var_rad2,)))
+        self._out.rotate(dq)
+        self._last_heading_ok_s = self._ekf_time_s
+        self._counters.yaw_resets += 1
 
     def _fuse_gps_now(self, s: GpsSample) -> None:
         p = self._params

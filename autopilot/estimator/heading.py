@@ -1,8 +1,15 @@
-"""Magnetic heading as a yaw observation.
+"""Magnetic heading: the direction of the horizontal field, compared with the declination.
 
-Heading-only fusion (PX4's EKF2_MAG_TYPE = 1) rather than 3-axis field fusion: the field is
-rotated into NED with the filter's own tilt, so only its horizontal direction is used and a
-magnetic disturbance can corrupt yaw but never roll or pitch, which GPS velocity keeps honest.
+Only one scalar of the 3-axis reading is fused (PX4's heading fusion, EKF2_MAG_TYPE = 1), so
+the field magnitude and dip never enter and a hard-iron offset or a local field anomaly can
+only bend one direction.
+
+The field is levelled with the filter's own attitude, so the measured heading depends on the
+tilt estimate as well as on yaw: with the field dipping at inclination I, a tilt error ε about
+the horizontal field direction turns the vertical component into a heading error of
+ε·tan I — about 2ε at Zurich. The Jacobian below carries that term; with a yaw-only Jacobian
+the filter would take every such error for a yaw error and hold yaw wrong by twice its tilt
+error while reporting a tiny yaw variance.
 """
 from __future__ import annotations
 
@@ -21,14 +28,18 @@ def wrap_pi(angle_rad: float) -> float:
     return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def heading_innovation(q_wxyz: np.ndarray, field_frd_gauss: np.ndarray,
-                       declination_rad: float) -> tuple[float, np.ndarray] | None:
-    """(measured − predicted yaw, ∂yaw/∂δθ_ned) for one magnetometer reading at attitude
-    ``q_wxyz``, or None when the reading holds no usable heading.
+def heading_innovation(q_wxyz: np.ndarray, field_frd_gauss: np.ndarray, declination_rad: float,
+                       tan_inclination: float) -> tuple[float, np.ndarray] | None:
+    """(innovation, ∂innovation/∂δθ_ned) of one magnetometer reading at attitude ``q_wxyz``,
+    or None when the reading holds no usable heading.
 
-    With the field rotated into NED by the estimated attitude, m_ned = R m_frd, a correct
-    estimate puts it at atan2(m_e, m_n) = declination; any excess is the yaw error, so the
-    innovation is declination − atan2(m_e, m_n).
+    With the field rotated into NED by the estimated attitude, m = R̂ m_frd, a correct estimate
+    puts it at atan2(m_e, m_n) = declination, so the innovation is declination − atan2(m_e, m_n).
+    For q_true = Exp(δθ) ⊗ q̂ the levelled field is m ≈ m_true − δθ × m_true, which gives
+        innovation ≈ δθ_d − tan I · (cos D · δθ_n + sin D · δθ_e).
+    The Jacobian is taken from the *reference* field (declination D, inclination I), not from
+    the reading: a Jacobian built from the noisy reading is correlated with the innovation's
+    own noise, and that correlation alone walks the tilt estimate away by degrees.
     """
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = fastquat.dcm_rows(q_wxyz.tolist())
     bx, by, bz = field_frd_gauss.tolist()
@@ -39,9 +50,5 @@ def heading_innovation(q_wxyz: np.ndarray, field_frd_gauss: np.ndarray,
     if not horizontal_sq > _MIN_HORIZONTAL_FRACTION ** 2 * (horizontal_sq + md * md):
         return None
     innov = wrap_pi(declination_rad - math.atan2(me, mn))
-    # yaw = atan2(R10, R00); perturbing R by (I + [δθ]×) gives this gradient. It is (0, 0, 1)
-    # when level; the tilt terms matter only when pitched.
-    d = r00 * r00 + r10 * r10
-    if d < 1e-6:  # pitched ±90°: yaw is undefined
-        return None
-    return innov, np.array((-r00 * r20 / d, -r10 * r20 / d, 1.0))
+    return innov, np.array((-tan_inclination * math.cos(declination_rad),
+                            -tan_inclination * math.sin(declination_rad), 1.0))

@@ -94,6 +94,11 @@ class OutputPredictor:
         self._vp_hist += dvel_pos_ned
         self.vel_pos = self.vel_pos + dvel_pos_ned
 
+    def rotate(self, dq_ned) -> None:
+        """Turn the attitude and its history by the NED-frame rotation ``dq_ned`` (yaw reset)."""
+        self.q = np.array(fastquat.normalized(fastquat.mul(dq_ned, self.q.tolist())))
+        self._q_hist = [fastquat.mul(dq_ned, q) for q in self._q_hist]
+
     def _grow(self) -> None:
         old_cap = self._cap
         q_old, vp_old = self._q_hist, self._vp_hist

@@ -38,7 +38,7 @@ class EkfParams:
     accel_bias_init_mps2: float = param(
         "EKF2_ABIAS_INIT", 0.1, 0.0, 0.5, "m/s²", "1σ accelerometer switch-on bias")
     att_init_rad: float = param(
-        "EKF2_ANGERR_INIT", 0.1, 0.0, 0.5, "rad", "1σ attitude uncertainty after alignment")
+        "EKF2_ANGERR_INIT", 0.02, 0.0, 0.5, "rad", "1σ attitude uncertainty after alignment")
     baro_bias_init_m: float = param(
         "QS_EKF_BB_INIT", 0.0, 0.0, 100.0, "m",
         "1σ baro bias at alignment; 0 because baro height is referenced to the origin at boot")
@@ -85,6 +85,10 @@ class EkfParams:
         "EKF2_NOAID_TOUT", 5_000_000, 500_000, 10_000_000, "us",
         "GPS silence (or rejection) after which the filter stops claiming to be GPS aided and the "
         "next good fix resets position and velocity", is_int=True)
+
+    heading_reset_s: float = param(
+        "QS_EKF_HDG_RST_T", 5.0, 0.5, 60.0, "s",
+        "yaw is reset to the magnetometer heading after this long with every heading rejected")
 
     # --- magnetic field --------------------------------------------------------------------------
     mag_decl_deg: float = param(

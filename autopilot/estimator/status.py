@@ -37,6 +37,7 @@ class EkfCounters:
     mag_rejected: int = 0
     late: int = 0                   # arrived after the fusion horizon had passed its time
     gps_resets: int = 0             # position/velocity reset to GPS (start, or after rejection)
+    yaw_resets: int = 0             # yaw reset to the magnetometer after persistent rejection
     gps_fused: int = 0
     baro_fused: int = 0
     mag_fused: int = 0

@@ -124,3 +124,21 @@ def test_constant_disturbance_torque_is_rejected_by_rate_integrator(airframe, ri
     log = run_attitude(airframe, plant, (1.0, 0.0, 0.0, 0.0), 8.0)
     assert np.abs(log[-1]).max() < 0.005
     assert np.abs(log[:, :2]).max() < 0.1
+
+
+def test_rate_integrator_stops_growing_while_the_mixer_saturates(airframe):
+    # Low collective (4 N) can give at most 0.159 m · 4 N = 0.636 N·m of roll; ask for far more
+    # (P 20 · 3 rad/s · 0.018 kg·m² = 1.08 N·m) on a vehicle that cannot turn.
+    rate, mix = RateControl(), Mixer(airframe)
+    first = None
+    for k in range(200):
+        ms = mix.status()
+        r = rate.update((0.0, 0.0, 0.0), (3.0, 0.0, 0.0), DT, False, ms.sat_pos, ms.sat_neg)
+        m = mix.update(4.0, (0.018 * r.ang_acc_sp_frd_radps2[0], 0.0, 0.0))
+        if k == 0:
+            first = r.rate_int_frd_radps2[0]
+    assert m.sat_pos[0]
+    assert m.torque_frd_nm[0] == pytest.approx(0.159 * 4.0)
+    # only the very first step (before any saturation report) integrated
+    assert r.rate_int_frd_radps2[0] == pytest.approx(first)
+    assert first < 0.3

@@ -100,8 +100,10 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
                 pos_amp_m: float = 0.5, att_amp_rad: float = math.radians(3.0),
                 yaw0_rad: float = math.radians(30.0), yaw_sweep_rad: float = 0.0,
                 yaw_sweep_period_s: float = 20.0, height_m: float = 5.0,
-                gps_outliers: dict | None = None, mag_bias_gauss=(0.0, 0.0, 0.0)) -> Flight:
-    """``gps_outliers`` maps a GPS fix number to an NED offset added to that fix."""
+                gps_outliers: dict | None = None, mag_bias_gauss=(0.0, 0.0, 0.0),
+                noise: float = 1.0, biases: float = 1.0) -> Flight:
+    """``gps_outliers`` maps a GPS fix number to an NED offset added to that fix; ``noise`` and
+    ``biases`` scale every white-noise and every bias/drift term (0 gives perfect sensors)."""
     rng = np.random.default_rng(seed)
     n = int(round(duration_s / IMU_DT_S))
     t = np.arange(1, n + 1) * IMU_DT_S
@@ -138,23 +140,24 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
     field_frd = np.einsum("nji,j->ni", dcm, EARTH_FIELD_NED_GAUSS) + np.asarray(mag_bias_gauss)
 
     sq = math.sqrt(IMU_DT_S)
-    gyro_bias = rng.uniform(-0.005, 0.005, 3) + np.cumsum(4e-5 * sq * rng.standard_normal((n, 3)),
-                                                          axis=0)
-    accel_bias = rng.uniform(-0.05, 0.05, 3) + np.cumsum(
-        0.006 * sq * rng.standard_normal((n, 3)), axis=0)
-    gyro = rates + gyro_bias + 0.003 * rng.standard_normal((n, 3))
-    accel = force_frd + accel_bias + 0.03 * rng.standard_normal((n, 3))
-    mag = field_frd + 0.003 * rng.standard_normal((n, 3))
-    baro_walk = np.cumsum(0.005 * sq * rng.standard_normal(n))
-    baro = -pos[:, 2] + baro_walk + 0.1 * rng.standard_normal(n)
+    nz, bs = noise, biases
+    gyro_bias = bs * (rng.uniform(-0.005, 0.005, 3)
+                      + np.cumsum(4e-5 * sq * rng.standard_normal((n, 3)), axis=0))
+    accel_bias = bs * (rng.uniform(-0.05, 0.05, 3)
+                       + np.cumsum(0.006 * sq * rng.standard_normal((n, 3)), axis=0))
+    gyro = rates + gyro_bias + nz * 0.003 * rng.standard_normal((n, 3))
+    accel = force_frd + accel_bias + nz * 0.03 * rng.standard_normal((n, 3))
+    mag = field_frd + nz * 0.003 * rng.standard_normal((n, 3))
+    baro_walk = bs * np.cumsum(0.005 * sq * rng.standard_normal(n))
+    baro = -pos[:, 2] + baro_walk + nz * 0.1 * rng.standard_normal(n)
 
     # GPS: measured at every 25th tick, delivered at the first tick ≥ 0.11 s later.
-    gm_sigma, gm_tau, white, vf = 0.4, 60.0, 0.2, 1.5
+    gm_sigma, gm_tau, white, vf = 0.4 * bs, 60.0, 0.2 * nz, 1.5
     sig = np.array([gm_sigma, gm_sigma, gm_sigma * vf])
     gm = sig * rng.standard_normal(3)
     a = math.exp(-GPS_PERIOD_TICKS * IMU_DT_S / gm_tau)
-    h_acc = math.hypot(gm_sigma, white) * math.sqrt(2.0)
-    v_acc = math.hypot(gm_sigma, white) * vf
+    h_acc = math.hypot(0.4, 0.2) * math.sqrt(2.0)   # reported as the simulator does
+    v_acc = math.hypot(0.4, 0.2) * vf
     delay_ticks = math.ceil(GPS_DELAY_S / IMU_DT_S - 1e-9)
     gps_at_tick, errors, fix_times = {}, [], []
     outliers = gps_outliers or {}
@@ -163,7 +166,7 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
             gm = a * gm + sig * math.sqrt(1 - a * a) * rng.standard_normal(3)
         err = gm + white * np.array([1.0, 1.0, vf]) * rng.standard_normal(3)
         err = err + np.asarray(outliers.get(fix_no, (0.0, 0.0, 0.0)))
-        v_err = 0.05 * rng.standard_normal(3)
+        v_err = nz * 0.05 * rng.standard_normal(3)
         k_del = k + delay_ticks
         if k_del >= n:
             break

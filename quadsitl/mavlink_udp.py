@@ -1,14 +1,10 @@
-"""UDP MAVLink endpoints for the simulator: datagram in, decoded messages out, bad data counted."""
+"""UDP MAVLink endpoints: datagrams in, decoded messages out, bad data counted, never fatal."""
 from __future__ import annotations
 
 import socket
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
-
-# MAVLink has no component id for a simulator; one of the user range marks ours.
-SIM_COMPONENT_ID = 51
-
 
 @dataclass
 class LinkCounters:
@@ -35,16 +31,18 @@ class MavlinkUdp:
     """One UDP socket speaking MAVLink 2.
 
     In ``udpout`` mode the peer address is fixed and we speak first; in ``udpin`` mode we bind
-    and answer whoever sent to us last (as PX4's and jMAVSim's UDP links do).
+    and answer whoever sent to us last (as PX4's and jMAVSim's UDP links do), starting with
+    ``default_peer`` if one is given (PX4 sends its GCS link to 14550 before anyone speaks).
     """
 
-    def __init__(self, kind: str, host: str, port: int, system_id: int, component_id: int):
+    def __init__(self, kind: str, host: str, port: int, system_id: int, component_id: int,
+                 default_peer: tuple[str, int] | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._answer_sender = kind == "udpin"
         if kind == "udpin":
             self.sock.bind((host, port))
-            self.peer: tuple[str, int] | None = None
+            self.peer: tuple[str, int] | None = default_peer
         else:
             self.sock.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
             self.peer = (host, port)

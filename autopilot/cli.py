@@ -1,0 +1,76 @@
+"""Command line of ``python -m autopilot``."""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from autopilot.node import ApConfig, AutopilotNode
+from quadsitl.airframe import AirframeError, available_airframes
+from quadsitl.paramspec import ParamError
+
+
+def parse_hostport(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    try:
+        return host, int(port)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from exc
+
+
+def parse_param(text: str) -> tuple[str, float]:
+    name, _, value = text.partition("=")
+    try:
+        return name.strip(), float(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from exc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m autopilot",
+        description="quadsitl autopilot: a PX4-class multicopter flight stack (EKF, cascaded "
+                    "PID, modes) behind PX4's HIL interface and MAVLink ground-station links.")
+    p.add_argument("--instance", type=int, default=0,
+                   help="vehicle instance I: system id 1+I, simulator port 4560+I, GCS link "
+                        "18570+I, API link 14580+I (default 0)")
+    p.add_argument("--sim", default=None, metavar="udpin:HOST:PORT|udpout:HOST:PORT",
+                   help="simulator link: udpin binds and lets the simulator speak first (PX4's "
+                        "default, udpin:127.0.0.1:4560+I); udpout speaks first (jMAVSim -udp)")
+    p.add_argument("--airframe", default="quad_x_450",
+                   help=f"airframe name or TOML path (bundled: {', '.join(available_airframes())})")
+    p.add_argument("--gcs-bind", default="127.0.0.1",
+                   help="address the GCS and API links bind (default 127.0.0.1)")
+    p.add_argument("--gcs-remote", type=parse_hostport, default=("127.0.0.1", 14550),
+                   metavar="HOST:PORT", help="where the GCS link sends first (default 127.0.0.1:14550)")
+    p.add_argument("--api-remote", type=parse_hostport, default=None, metavar="HOST:PORT",
+                   help="where the API/offboard link sends first (default 127.0.0.1:14540+I)")
+    p.add_argument("--param", type=parse_param, action="append", default=[], metavar="NAME=VALUE",
+                   help="set a parameter at start (repeatable), e.g. MIS_TAKEOFF_ALT=5")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        node = AutopilotNode(ApConfig(instance=args.instance, airframe=args.airframe, sim=args.sim,
+                                      gcs_bind=args.gcs_bind, gcs_remote=args.gcs_remote,
+                                      api_remote=args.api_remote, params=dict(args.param)))
+    except (AirframeError, ParamError, ValueError, OSError) as exc:
+        print(f"autopilot: {exc}", file=sys.stderr)
+        return 2
+
+    def stop(signum, frame):
+        node.stop_requested = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    if not args.quiet:
+        print(f"autopilot: system {node.sysid}, simulator link {node.sim.sock.getsockname()}, "
+              f"GCS link {node.gcs.sock.getsockname()}, API link {node.api.sock.getsockname()}",
+              flush=True)
+    node.run()
+    if not args.quiet:
+        print(f"autopilot: stopped after {node.ticks} sensor ticks", flush=True)
+    return 0

@@ -1,0 +1,143 @@
+"""MAVLink messages of the vehicle's state: the only place that knows MAVLink's scalings.
+
+Builders take the node's snapshot (SI units, NED/FRD) and return pymavlink message objects.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.modes import FlightMode
+
+SENSOR_GYRO = mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+SENSOR_ACCEL = mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+SENSOR_MAG = mavlink2.MAV_SYS_STATUS_SENSOR_3D_MAG
+SENSOR_BARO = mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+SENSOR_GPS = mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+CONTROL_BITS = (mavlink2.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                | mavlink2.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                | mavlink2.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                | mavlink2.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                | mavlink2.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+SENSOR_AHRS = mavlink2.MAV_SYS_STATUS_AHRS
+SENSOR_BATTERY = mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY
+PREARM_CHECK = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+
+
+@dataclass
+class Snapshot:
+    """What telemetry reports, refreshed by the node each tick."""
+    time_us: int
+    armed: bool
+    mode: FlightMode
+    landed: bool
+    pos_ned_m: tuple
+    vel_ned_mps: tuple
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    rates_frd_radps: tuple
+    q_wxyz: tuple
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    home: tuple | None            # (lat_deg, lon_deg, alt_amsl_m, n, e, d)
+    sensors_present: int
+    sensors_healthy: int
+    prearm_ok: bool
+    battery_v: float
+    battery_a: float
+    battery_pct: int
+    system_status: int
+
+    @property
+    def time_boot_ms(self) -> int:
+        return self.time_us // 1000
+
+
+def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
+    base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if s.armed:
+        base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+    if s.mode.value[0] == 4:  # PX4 reports its auto modes as stabilised, guided and auto
+        base |= (mavlink2.MAV_MODE_FLAG_AUTO_ENABLED | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+                 | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED)
+    return mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, base, s.mode.custom_mode,
+        s.system_status, 3)
+
+
+def attitude(s: Snapshot) -> mavlink2.MAVLink_attitude_message:
+    r = s.rates_frd_radps
+    return mavlink2.MAVLink_attitude_message(s.time_boot_ms, s.roll_rad, s.pitch_rad, s.yaw_rad,
+                                             r[0], r[1], r[2])
+
+
+def local_position_ned(s: Snapshot) -> mavlink2.MAVLink_local_position_ned_message:
+    p, v = s.pos_ned_m, s.vel_ned_mps
+    return mavlink2.MAVLink_local_position_ned_message(s.time_boot_ms, p[0], p[1], p[2],
+                                                       v[0], v[1], v[2])
+
+
+def global_position_int(s: Snapshot) -> mavlink2.MAVLink_global_position_int_message:
+    v = s.vel_ned_mps
+    rel_alt = s.alt_amsl_m - (s.home[2] if s.home else s.alt_amsl_m)
+    hdg = int(round(math.degrees(s.yaw_rad) % 360.0 * 100)) % 36000
+    return mavlink2.MAVLink_global_position_int_message(
+        s.time_boot_ms, int(round(s.lat_deg * 1e7)), int(round(s.lon_deg * 1e7)),
+        int(round(s.alt_amsl_m * 1000)), int(round(rel_alt * 1000)),
+        _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg)
+
+
+def sys_status(s: Snapshot) -> mavlink2.MAVLink_sys_status_message:
+    present = s.sensors_present | CONTROL_BITS | SENSOR_AHRS | SENSOR_BATTERY | PREARM_CHECK
+    enabled = present
+    health = s.sensors_healthy | CONTROL_BITS | SENSOR_BATTERY
+    if s.prearm_ok:
+        health |= PREARM_CHECK
+    return mavlink2.MAVLink_sys_status_message(
+        present, enabled, health, 0, _u16(s.battery_v * 1000), _i16(s.battery_a * 100),
+        s.battery_pct, 0, 0, 0, 0, 0, 0)
+
+
+def extended_sys_state(s: Snapshot) -> mavlink2.MAVLink_extended_sys_state_message:
+    if not s.armed or s.landed:
+        landed_state = mavlink2.MAV_LANDED_STATE_ON_GROUND
+    elif s.mode == FlightMode.TAKEOFF:
+        landed_state = mavlink2.MAV_LANDED_STATE_TAKEOFF
+    elif s.mode == FlightMode.LAND:
+        landed_state = mavlink2.MAV_LANDED_STATE_LANDING
+    else:
+        landed_state = mavlink2.MAV_LANDED_STATE_IN_AIR
+    return mavlink2.MAVLink_extended_sys_state_message(mavlink2.MAV_VTOL_STATE_UNDEFINED,
+                                                       landed_state)
+
+
+def home_position(s: Snapshot) -> mavlink2.MAVLink_home_position_message | None:
+    if s.home is None:
+        return None
+    lat, lon, alt, n, e, d = s.home
+    return mavlink2.MAVLink_home_position_message(
+        int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), n, e, d,
+        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, s.time_us)
+
+
+def statustext(text: str, severity: int) -> mavlink2.MAVLink_statustext_message:
+    return mavlink2.MAVLink_statustext_message(severity, text[:50].encode())
+
+
+def command_ack(command: int, result: int, target_system: int, target_component: int,
+                progress: int = 0) -> mavlink2.MAVLink_command_ack_message:
+    return mavlink2.MAVLink_command_ack_message(command, result, progress, 0, target_system,
+                                                target_component)
+
+
+def _i16(v: float) -> int:
+    return int(max(-32767, min(32767, round(float(v)))))
+
+
+def _u16(v: float) -> int:
+    return int(max(0, min(65534, round(float(v)))))

@@ -1,0 +1,42 @@
+"""Parameters of the vehicle logic (takeoff, landing, arming), with PX4's names and meanings."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from quadsitl.paramspec import param
+
+
+@dataclass(frozen=True)
+class NavigationParams:
+    takeoff_alt_m: float = param("MIS_TAKEOFF_ALT", 2.5, 0.0, 80.0, "m",
+                                 "takeoff altitude above home when the command gives none")
+    takeoff_speed_mps: float = param("MPC_TKO_SPEED", 1.5, 0.6, 5.0, "m/s", "takeoff climb rate")
+    land_speed_mps: float = param("MPC_LAND_SPEED", 0.7, 0.3, 3.0, "m/s",
+                                  "descent rate in the last phase of landing")
+    takeoff_acceptance_m: float = param("QS_TKO_ACC_RAD", 0.3, 0.05, 2.0, "m",
+                                        "takeoff is done within this height of its target")
+
+
+@dataclass(frozen=True)
+class CommanderParams:
+    disarm_land_s: float = param("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s",
+                                 "auto-disarm this long after landing, −1 = never")
+    disarm_preflight_s: float = param("COM_DISARM_PRFLT", 10.0, -1.0, 60.0, "s",
+                                      "auto-disarm if armed this long without taking off, −1 = never")
+    use_ground_truth: int = param("QS_EST_TRUTH", 0, 0, 1, "",
+                                  "1 = fly on the simulator's ground truth instead of the EKF",
+                                  is_int=True)
+
+
+@dataclass(frozen=True)
+class LandDetectorParams:
+    z_vel_max_mps: float = param("LNDMC_Z_VEL_MAX", 0.25, 0.1, 2.0, "m/s",
+                                 "vertical speed below which the vehicle may be landed")
+    xy_vel_max_mps: float = param("LNDMC_XY_VEL_MAX", 1.0, 0.2, 5.0, "m/s",
+                                  "horizontal speed below which the vehicle may be landed")
+    rot_max_radps: float = param("LNDMC_ROT_MAX", 0.35, 0.05, 3.0, "rad/s",
+                                 "body rate below which the vehicle may be landed")
+    low_thrust_frac: float = param("QS_LND_THR_FRAC", 0.75, 0.1, 0.95, "",
+                                   "thrust below this × hover thrust counts as resting on the ground")
+    trigger_s: float = param("LNDMC_TRIG_TIME", 0.7, 0.1, 5.0, "s",
+                             "how long the landed conditions must hold")
