@@ -53,7 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
                "parameter protocol for the SIM_* parameters below (faults, wind, disturbances) "
                "and sends NAMED_VALUE_FLOAT status once per simulated second to its last "
                "sender: TIME_S, GND (1 on the ground), TD_CNT, TD_SPD, TD_VZ, TD_MAX (touchdown "
-               "count and speeds, m/s), ALT_M, BAT_PCT, BAD_DGRAM.\n\nParameters:\n" + plist)
+               "count and speeds, m/s), ALT_M, BAT_PCT, BAD_DGRAM; and ground truth as LOCAL_POSITION_NED "
+               "(centre of mass relative to its resting start position) at SIM_TRUTH_RATE."
+               "\n\nParameters:\n" + plist)
     p.add_argument("--instance", type=int, default=0,
                    help="vehicle instance I: system id 1+I, autopilot port 4560+I (default 0)")
     p.add_argument("--speed", type=parse_speed, default=1.0,

@@ -3,7 +3,8 @@
 Binds UDP 127.0.0.1:14600+i. It speaks the MAVLink parameter protocol (PARAM_REQUEST_LIST,
 PARAM_REQUEST_READ, PARAM_SET → PARAM_VALUE; a rejected set answers the unchanged value and a
 STATUSTEXT saying why) over the SIM_* parameters of ``simulator.params``, all sent as REAL32,
-and publishes NAMED_VALUE_FLOAT status values to whoever last sent to it.
+and publishes to whoever last sent to it NAMED_VALUE_FLOAT status values (1 Hz) and the
+ground truth as LOCAL_POSITION_NED (SIM_TRUTH_RATE), relative to the resting start position.
 """
 from __future__ import annotations
 
@@ -60,6 +61,13 @@ class ControlLink:
                 self._param_value(name)
             else:
                 self.link.counters.ignored_messages += 1
+
+    def publish_truth(self, time_boot_ms: int, pos_ned_m, vel_ned_mps) -> None:
+        """Ground truth of the centre of mass, relative to where it rested at start."""
+        p, v = pos_ned_m, vel_ned_mps
+        self.link.send(mavlink2.MAVLink_local_position_ned_message(
+            time_boot_ms, float(p[0]), float(p[1]), float(p[2]), float(v[0]), float(v[1]),
+            float(v[2])))
 
     def publish(self, time_boot_ms: int, values: dict[str, float]) -> None:
         for name, value in values.items():

@@ -113,6 +113,8 @@ class SimulatorNode:
         self._next_state_us = 0
         self._next_battery_us = 0
         self._next_status_us = 0
+        self._next_truth_us = 0
+        self._start_pos = self.stepper.x[IX_POS].copy()
         self._hil_state_interval_us = (int(round(1e6 / cfg.hil_state_rate_hz))
                                        if cfg.hil_state_rate_hz > 0 else -1)
         self._last_sensor_msg = None
@@ -338,6 +340,13 @@ class SimulatorNode:
                     break
                 if self.stats.ticks % poll_every == 0:
                     self.control.poll()
+                truth_hz = self.store.report.truth_rate_hz
+                if truth_hz > 0 and self.t_us >= self._next_truth_us:
+                    self._next_truth_us = _next_due(self._next_truth_us, int(1e6 / truth_hz),
+                                                    self.t_us)
+                    x = self.stepper.x
+                    self.control.publish_truth(self.t_us // 1000, x[IX_POS] - self._start_pos,
+                                               x[IX_VEL])
                 if self.t_us >= self._next_status_us:
                     self._next_status_us = self.t_us + 1_000_000
                     self.control.publish(self.t_us // 1000, self.status_values())

@@ -54,7 +54,7 @@ class GpsParams:
                            "latency from measurement to delivery")
     gm_sigma_m: float = param("SIM_GPS_GM_SIG", 0.4, 0.0, 50.0, "m",
                               "horizontal correlated error, 1σ (Gauss–Markov)")
-    gm_tau_s: float = param("SIM_GPS_GM_TAU", 60.0, 1.0, 3600.0, "s",
+    gm_tau_s: float = param("SIM_GPS_GM_TAU", 300.0, 1.0, 3600.0, "s",
                             "correlation time of the horizontal error")
     white_m: float = param("SIM_GPS_NOISE", 0.2, 0.0, 50.0, "m",
                            "horizontal white position noise, 1σ")
@@ -103,9 +103,16 @@ class BatteryParams:
                                 "fault: charge drawn × this (drain a pack fast in tests)")
 
 
+@dataclass(frozen=True)
+class ReportParams:
+    truth_rate_hz: float = param("SIM_TRUTH_RATE", 10.0, 0.0, 250.0, "Hz",
+                                 "ground-truth LOCAL_POSITION_NED rate on the control link, 0 = off")
+
+
 COMPONENTS = {
     "imu": ImuParams, "mag": MagParams, "baro": BaroParams, "gps": GpsParams,
     "env": EnvironmentParams, "propulsion": PropulsionParams, "battery": BatteryParams,
+    "report": ReportParams,
 }
 
 

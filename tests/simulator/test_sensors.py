@@ -146,7 +146,7 @@ def test_gps_horizontal_error_has_the_configured_spread():
     store = SimParamStore()
     fixes = _run_gps(store, 600.0, lambda t: (0.0, 0.0, 0.0), seed=7)
     north = np.array([ned[0] for _, _, ned in fixes])
-    # Stationary σ = √(0.4² + 0.2²) = 0.447 m; a 600 s record of a τ = 60 s process spreads
+    # Stationary σ = √(0.4² + 0.2²) = 0.447 m; a 600 s record of a τ = 300 s process spreads
     # the estimate, so allow a wide band around it.
     assert 0.2 < north.std() < 0.7
     # The correlated part dominates: consecutive errors are strongly correlated.

@@ -59,6 +59,13 @@ def _smoothstep(t, t0, width):
     return e, de, dde
 
 
+def _ramp_integral(t, t0, width):
+    """∫ smoothstep dt from t0: the quintic's antiderivative inside the ramp, linear after."""
+    x = np.clip((t - t0) / width, 0.0, 1.0)
+    inside = width * (2.5 * x**4 - 3 * x**5 + x**6)
+    return np.where(t < t0 + width, inside, width * 0.5 + (t - t0 - width))
+
+
 def _random_sines(rng, t, amp, n_terms, f_lo, f_hi):
     """Sum of sinusoids with value, first and second derivative."""
     s = np.zeros_like(t)
@@ -101,9 +108,12 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
                 yaw0_rad: float = math.radians(30.0), yaw_sweep_rad: float = 0.0,
                 yaw_sweep_period_s: float = 20.0, height_m: float = 5.0,
                 gps_outliers: dict | None = None, mag_bias_gauss=(0.0, 0.0, 0.0),
-                noise: float = 1.0, biases: float = 1.0) -> Flight:
+                noise: float = 1.0, biases: float = 1.0, gyro_bias0=None, accel_bias0=None,
+                circle_radius_m: float = 0.0, circle_period_s: float = 12.0) -> Flight:
     """``gps_outliers`` maps a GPS fix number to an NED offset added to that fix; ``noise`` and
-    ``biases`` scale every white-noise and every bias/drift term (0 gives perfect sensors)."""
+    ``biases`` scale every white-noise and every bias/drift term (0 gives perfect sensors);
+    ``gyro_bias0``/``accel_bias0`` fix the turn-on biases instead of drawing them;
+    ``circle_radius_m`` adds a horizontal circle (fast flight, for latency effects)."""
     rng = np.random.default_rng(seed)
     n = int(round(duration_s / IMU_DT_S))
     t = np.arange(1, n + 1) * IMU_DT_S
@@ -115,6 +125,20 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
         amp = pos_amp_m * (0.5 if i == 2 else 1.0)
         pos[:, i], vel[:, i], acc[:, i] = _faded(rng, t, amp, still_s)
     pos[:, 2] -= height_m
+    if circle_radius_m:
+        # The angular rate ramps in with a smoothstep, so speed (not radius) fades in.
+        e, de, _ = _smoothstep(t, still_s, 3.0)
+        w = 2 * math.pi / circle_period_s
+        phase = w * _ramp_integral(t, still_s, 3.0)
+        dphase = w * e
+        ddphase = w * de
+        r = circle_radius_m
+        pos[:, 0] += r * (np.cos(phase) - 1.0)
+        pos[:, 1] += r * np.sin(phase)
+        vel[:, 0] += -r * np.sin(phase) * dphase
+        vel[:, 1] += r * np.cos(phase) * dphase
+        acc[:, 0] += -r * (np.cos(phase) * dphase ** 2 + np.sin(phase) * ddphase)
+        acc[:, 1] += r * (-np.sin(phase) * dphase ** 2 + np.cos(phase) * ddphase)
 
     roll, droll, _ = _faded(rng, t, att_amp_rad, still_s, f_hi=0.4)
     pitch, dpitch, _ = _faded(rng, t, att_amp_rad, still_s, f_hi=0.4)
@@ -141,10 +165,10 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
 
     sq = math.sqrt(IMU_DT_S)
     nz, bs = noise, biases
-    gyro_bias = bs * (rng.uniform(-0.005, 0.005, 3)
-                      + np.cumsum(4e-5 * sq * rng.standard_normal((n, 3)), axis=0))
-    accel_bias = bs * (rng.uniform(-0.05, 0.05, 3)
-                       + np.cumsum(0.006 * sq * rng.standard_normal((n, 3)), axis=0))
+    gb0 = rng.uniform(-0.005, 0.005, 3) if gyro_bias0 is None else np.asarray(gyro_bias0)
+    ab0 = rng.uniform(-0.05, 0.05, 3) if accel_bias0 is None else np.asarray(accel_bias0)
+    gyro_bias = bs * (gb0 + np.cumsum(4e-5 * sq * rng.standard_normal((n, 3)), axis=0))
+    accel_bias = bs * (ab0 + np.cumsum(0.006 * sq * rng.standard_normal((n, 3)), axis=0))
     gyro = rates + gyro_bias + nz * 0.003 * rng.standard_normal((n, 3))
     accel = force_frd + accel_bias + nz * 0.03 * rng.standard_normal((n, 3))
     mag = field_frd + nz * 0.003 * rng.standard_normal((n, 3))

@@ -1,0 +1,118 @@
+"""A running vehicle for end-to-end tests: the real autopilot and simulator processes, a
+pymavlink ground station on the GCS link and a ground-truth reader on the simulator's control
+link. Everything goes over loopback UDP."""
+from __future__ import annotations
+
+import math
+import time
+
+from pymavlink import mavutil
+
+from tests.conftest import free_instance
+
+MAV = mavutil.mavlink
+
+
+class Vehicle:
+    def __init__(self, spawn, sim_args=(), ap_args=(), speed: str = "max"):
+        self.instance = i = free_instance()
+        self.sysid = 1 + i
+        self.ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", *ap_args)
+        self.sim = spawn("-m", "simulator", "--instance", str(i), "--speed", speed, "--quiet",
+                         *sim_args)
+        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + i}",
+                                              source_system=255, source_component=190,
+                                              dialect="common")
+        self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + i}",
+                                              source_system=254, source_component=190,
+                                              dialect="common")
+        self.last: dict[str, object] = {}
+        self.texts: list[str] = []
+        self.truth: list[tuple[float, float, float, float]] = []  # (t_s, n, e, d)
+        self._hello_at = 0.0
+        self.wait(lambda: "HEARTBEAT" in self.last, 60.0, "the vehicle's first heartbeat")
+
+    def close(self) -> None:
+        self.gcs.close()
+        self.ctl.close()
+
+    # ---- receiving ------------------------------------------------------------------------
+    def pump(self) -> None:
+        """Read everything waiting on both links; say hello once a wall second so both answer."""
+        if time.monotonic() - self._hello_at > 1.0:
+            self._hello_at = time.monotonic()
+            self.gcs.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self.ctl.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        got = False
+        for m in iter(lambda: self.gcs.recv_match(blocking=False), None):
+            got = True
+            t = m.get_type()
+            self.last[t] = m
+            if t == "STATUSTEXT":
+                self.texts.append(m.text)
+        for m in iter(lambda: self.ctl.recv_match(blocking=False), None):
+            got = True
+            if m.get_type() == "LOCAL_POSITION_NED":
+                self.truth.append((m.time_boot_ms * 1e-3, m.x, m.y, m.z))
+        if not got:
+            time.sleep(0.002)
+
+    def wait(self, predicate, timeout_s: float = 60.0, what: str = "condition"):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.pump()
+            value = predicate()
+            if value:
+                return value
+        raise AssertionError(f"timed out waiting for {what}; last texts: {self.texts[-5:]}")
+
+    def wait_message(self, type_: str, condition=lambda m: True, timeout_s: float = 30.0):
+        self.last.pop(type_, None)
+        return self.wait(lambda: (m := self.last.get(type_)) is not None and condition(m) and m,
+                         timeout_s, type_)
+
+    # ---- state ----------------------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        hb = self.last.get("HEARTBEAT")
+        return bool(hb and hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def custom_mode(self) -> int | None:
+        hb = self.last.get("HEARTBEAT")
+        return hb.custom_mode if hb else None
+
+    def sim_time_s(self) -> float:
+        return self.truth[-1][0] if self.truth else 0.0
+
+    def truth_alt_m(self) -> float:
+        return -self.truth[-1][3] if self.truth else 0.0
+
+    # ---- commands -------------------------------------------------------------------------
+    def set_param(self, name: str, value: float) -> float:
+        self.gcs.mav.param_set_send(self.sysid, 1, name.encode(), value,
+                                    MAV.MAV_PARAM_TYPE_REAL32)
+        return self.wait_message("PARAM_VALUE", lambda m: m.param_id == name).param_value
+
+    def command(self, command: int, *params: float) -> int:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.gcs.mav.command_long_send(self.sysid, 1, command, 0, *p)
+        return self.wait_message("COMMAND_ACK", lambda m: m.command == command).result
+
+    def wait_prearm_ok(self, timeout_s: float = 60.0) -> None:
+        bit = MAV.MAV_SYS_STATUS_PREARM_CHECK
+        self.wait(lambda: (s := self.last.get("SYS_STATUS")) is not None
+                  and s.onboard_control_sensors_health & bit, timeout_s, "pre-arm checks")
+
+    def fly_for(self, seconds: float) -> list[tuple[float, float, float, float]]:
+        """Ground truth over the next ``seconds`` of simulated time."""
+        self.wait(lambda: self.truth, 30.0, "ground truth")
+        start = self.sim_time_s()
+        first = len(self.truth)
+        self.wait(lambda: self.sim_time_s() >= start + seconds, 60.0 + 10 * seconds,
+                  f"{seconds} s of flight")
+        return self.truth[first:]
+
+
+def distance(a, b) -> float:
+    return math.sqrt(sum((x - y) ** 2 for x, y in zip(a, b)))
