@@ -72,5 +72,7 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)
     node.run()
     if not args.quiet:
-        print(f"autopilot: stopped after {node.ticks} sensor ticks", flush=True)
+        p50, p99 = node.cycle_percentiles_us()
+        print(f"autopilot: stopped after {node.ticks} sensor ticks; "
+              f"cycle compute p50 {p50:.0f} us, p99 {p99:.0f} us", flush=True)
     return 0

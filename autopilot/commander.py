@@ -37,6 +37,7 @@ class HealthReport:
     baro_ok: bool
     gps_ok: bool            # 3D fix with enough satellites
     estimator_ok: bool      # converged attitude, velocity and position
+    position_ok: bool = True  # a usable local position (PX4's local_position valid)
 
     def prearm_failure(self) -> str:
         for ok, why in ((self.gyro_ok, "gyro"), (self.accel_ok, "accelerometer"),
@@ -113,7 +114,7 @@ class Commander:
             return Outcome(Result.DENIED, why)
         if mode == FlightMode.TAKEOFF and not self.armed:
             return Outcome(Result.TEMPORARILY_REJECTED, "Takeoff denied: disarmed")
-        if not self.health.estimator_ok and mode != FlightMode.LAND:
+        if not self.health.position_ok and mode != FlightMode.LAND:
             # Landing needs no horizontal position; PX4 lands on a degraded estimate too.
             why = f"{mode.name} denied: no valid position estimate"
             self._event(why)

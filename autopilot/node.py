@@ -35,6 +35,7 @@ from quadsitl.rotation import euler_from_quat
 MAV_COMP_ID_AUTOPILOT1 = 1
 ACTUATOR_MODE_ARMED = 1 + 128   # HIL_ACTUATOR_CONTROLS.mode: custom mode enabled (+ armed)
 IDLE_COMMAND = 0.1              # armed on the ground: props turn slowly, as PX4's idle PWM
+POSITION_VALID_STD_M = 2.0      # horizontal 1σ below which the local position is usable
 
 
 @dataclass
@@ -136,6 +137,9 @@ class AutopilotNode:
                                   (0.0, 0.0, 0.0))
         self.motor_cmd = (0.0, 0.0, 0.0, 0.0)
         self.ticks = 0
+        self.cycle_s: list[float] = []
+        self._converged_until_us = -1
+        self._next_health_us = 0
 
     # ---- parameters -----------------------------------------------------------------------
     def _apply_params(self) -> None:
@@ -172,6 +176,20 @@ class AutopilotNode:
                                     m.satellites_visible))
 
     def _on_sensor(self, m) -> None:
+        # Compute time per cycle, as PX4's perf counters: instrumentation, not control input.
+        started = time.perf_counter()
+        self._on_sensor_timed(m)
+        self.cycle_s.append(time.perf_counter() - started)
+        if len(self.cycle_s) > 200_000:
+            del self.cycle_s[:100_000]
+
+    def cycle_percentiles_us(self) -> tuple[float, float]:
+        if not self.cycle_s:
+            return float("nan"), float("nan")
+        a = np.asarray(self.cycle_s) * 1e6
+        return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+    def _on_sensor_timed(self, m) -> None:
         t_us = m.time_usec
         dt_s = 0.004 if self._last_sensor_us is None else (t_us - self._last_sensor_us) * 1e-6
         if dt_s <= 0.0:
@@ -199,28 +217,42 @@ class AutopilotNode:
         self._emit_telemetry()
         self.ticks += 1
 
-    def _estimate(self) -> VehicleState:
+    def _estimate(self, out) -> VehicleState:
         if self.store.commander.use_ground_truth and self._truth is not None and self.ltp:
             tr = self._truth
             n, e, d = self.ltp.ned_from_geodetic(tr.lat * 1e-7, tr.lon * 1e-7, tr.alt * 1e-3)
             return VehicleState((n, e, d), (tr.vx * 0.01, tr.vy * 0.01, tr.vz * 0.01),
                                 tuple(tr.attitude_quaternion),
                                 (tr.rollspeed, tr.pitchspeed, tr.yawspeed))
-        out = self.ekf.output()
-        return VehicleState(tuple(out.pos_ned_m), tuple(out.vel_ned_mps), tuple(out.q_wxyz),
-                            tuple(out.rates_frd_radps))
+        return VehicleState(tuple(out.pos_ned_m.tolist()), tuple(out.vel_ned_mps.tolist()),
+                            tuple(out.q_wxyz.tolist()), tuple(out.rates_frd_radps.tolist()))
 
-    def _control(self, dt_s: float, fields: int) -> None:
-        self.state = state = self._estimate()
+    def _update_health(self, out) -> None:
+        """Sensor and estimator health for the pre-arm checks and SYS_STATUS, at 10 Hz."""
         ekf_status = self.ekf.status()
-        converged = ekf_status.converged and self.ltp is not None
+        # Convergence as a pre-arm check, with hold-off: a variance hovering at its threshold
+        # must not make "ready to arm" flicker.
+        if ekf_status.converged and self.ltp is not None:
+            self._converged_until_us = self.time_us + 2_000_000
+        converged = self.time_us < self._converged_until_us
+        truth_ok = bool(self.store.commander.use_ground_truth and self._truth is not None
+                        and self.ltp)
+        pos_std = out.pos_std_ned_m
+        position_ok = truth_ok or (out.flags.aligned and out.flags.gps_aided
+                                   and float(max(pos_std[0], pos_std[1])) < POSITION_VALID_STD_M)
         self.commander.health = HealthReport(
             gyro_ok=True, accel_ok=True,
             mag_ok=self.time_us - self._last_mag_us < 500_000,
             baro_ok=self._baro_ref_m is not None,
             gps_ok=self._gps_ok and self.time_us - self._last_gps_us < 1_000_000,
-            estimator_ok=converged or bool(self.store.commander.use_ground_truth
-                                           and self._truth is not None and self.ltp))
+            estimator_ok=converged or truth_ok, position_ok=position_ok)
+
+    def _control(self, dt_s: float, fields: int) -> None:
+        out = self.ekf.output()
+        self.state = state = self._estimate(out)
+        if self.time_us >= self._next_health_us:
+            self._next_health_us = self.time_us + 100_000
+            self._update_health(out)
         hover_n = self.af.body.mass_kg * GRAVITY_MPS2
         armed = self.commander.armed
         landed = self.land_detector.update(armed, self._thrust_n, hover_n, state.vel_ned_mps,

@@ -38,8 +38,12 @@ class Proc:
     """A child process whose output is collected, stopped (and reaped) at teardown."""
 
     def __init__(self, args: list[str]):
+        """``args`` follow the Python executable; a leading ``taskset -c N`` pins the process."""
         self.args = args
-        self.popen = subprocess.Popen([sys.executable, *args], cwd=REPO, stdout=subprocess.PIPE,
+        cmd = [sys.executable, *args]
+        if args[:1] == ["taskset"]:
+            cmd = [*args[:3], sys.executable, *args[3:]]
+        self.popen = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, text=True)
 
     def stop(self, sig=None, timeout: float = 10.0) -> tuple[int, str]:

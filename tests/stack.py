@@ -14,16 +14,14 @@ MAV = mavutil.mavlink
 
 
 class Vehicle:
-    def __init__(self, spawn, sim_args=(), ap_args=(), speed: str = "max"):
-        self.instance = i = free_instance()
-        self.sysid = 1 + i
-        self.ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", *ap_args)
-        self.sim = spawn("-m", "simulator", "--instance", str(i), "--speed", speed, "--quiet",
-                         *sim_args)
-        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + i}",
+    """A ground station and a truth reader attached to vehicle instance ``instance``."""
+
+    def __init__(self, instance: int):
+        self.instance, self.sysid = instance, 1 + instance
+        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + instance}",
                                               source_system=255, source_component=190,
                                               dialect="common")
-        self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + i}",
+        self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + instance}",
                                               source_system=254, source_component=190,
                                               dialect="common")
         self.last: dict[str, object] = {}
@@ -31,6 +29,16 @@ class Vehicle:
         self.truth: list[tuple[float, float, float, float]] = []  # (t_s, n, e, d)
         self._hello_at = 0.0
         self.wait(lambda: "HEARTBEAT" in self.last, 60.0, "the vehicle's first heartbeat")
+
+    @classmethod
+    def start(cls, spawn, sim_args=(), ap_args=(), speed: str = "max", quiet: bool = True,
+              prefix: tuple[str, ...] = ()) -> "Vehicle":
+        """Start an autopilot and a simulator on a free instance and attach to them."""
+        i = free_instance()
+        q = ("--quiet",) if quiet else ()
+        spawn(*prefix, "-m", "autopilot", "--instance", str(i), *q, *ap_args)
+        spawn(*prefix, "-m", "simulator", "--instance", str(i), "--speed", speed, *q, *sim_args)
+        return cls(i)
 
     def close(self) -> None:
         self.gcs.close()

@@ -10,9 +10,13 @@ Structure (after PX4 EKF2):
   far behind: IMU samples wait in a FIFO until they are ``fusion_horizon_s`` old, and every
   measurement waits in its queue until the EKF has been predicted to the measurement's time of
   validity (delivery time − its delay). Each measurement is therefore fused at the right time,
-  against the state and covariance of that time, with no approximation beyond an IMU period.
+  against the state and covariance of that time (to within half an IMU period); baro and
+  magnetometer (no delay by default) simply wait in the same way.
 * **Output predictor** (``output_predictor.py``) brings the delayed EKF state forward to the
-  newest IMU sample for the controllers; ``output()`` returns that.
+  newest IMU sample for the controllers; ``output()`` returns that. It is a complementary
+  filter tracking the EKF with EKF2_TAU_VEL/POS, so an EKF correction reaches the output
+  smoothly over a fraction of a second rather than as a step; the covariance in ``output()``
+  and ``status()`` is the EKF's, at the horizon.
 * Baro and magnetometer streams are block-averaged (``averaging.py``) before fusion; the
   magnetometer is fused as a heading (``heading.py``).
 * Ground alignment (``alignment.py``) levels from the accelerometer and takes heading from
@@ -70,7 +74,7 @@ _IDX_GPS = np.array([POS.start, POS.start + 1, POS.start + 2, VEL.start, VEL.sta
                      VEL.start + 2])
 _IDX_POS_NE = np.array([POS.start, POS.start + 1])
 _IDX_VEL = np.arange(VEL.start, VEL.stop)
-_IDX_YAW = np.array([ATT.start + 2])
+_IDX_ATT_BIASES = np.r_[ATT.start:ATT.stop, GBIAS.start:GBIAS.stop, ABIAS.start:ABIAS.stop]
 _LIN_VEL_POS = slice(LIN_VEL.start, LIN_POS.stop)   # [vel, pos] are adjacent in lin
 assert LIN_POS.start == LIN_VEL.stop
 
@@ -243,9 +247,10 @@ class Ekf:
 
     # ------------------------------------------------------------------ measurement intake
     def fuse_gps(self, sample: GpsSample) -> None:
-        """Queue a GPS solution; it is fused once the EKF reaches its time of validity."""
-        if not _finite(sample.time_s, sample.h_acc_m, sample.v_acc_m, *sample.pos_ned_m.tolist(),
-                       *sample.vel_ned_mps.tolist()):
+        """Queue a GPS solution; it is fused once the EKF reaches its time of validity,
+        ``time_s`` − EKF2_GPS_DELAY (ignored before alignment)."""
+        if not _finite(sample.time_s, sample.h_acc_m, sample.v_acc_m, sample.fix_type,
+                       sample.satellites, *sample.pos_ned_m.tolist(), *sample.vel_ned_mps.tolist()):
             self._counters.gps_invalid += 1
             return
         if not self._aligned:
@@ -253,6 +258,7 @@ class Ekf:
         self._enqueue(self._gps_queue, sample.time_s - self._params.gps_delay_s, sample)
 
     def fuse_baro(self, sample: BaroSample) -> None:
+        """Take one baro sample (averaged over QS_EKF_BARO_WIN before fusion)."""
         if not _finite(sample.time_s, sample.height_m):
             self._counters.baro_invalid += 1
             return
@@ -263,6 +269,7 @@ class Ekf:
             self._enqueue(self._baro_queue, t_mean - self._params.baro_delay_s, (float(h[0]), n))
 
     def fuse_mag(self, sample: MagSample) -> None:
+        """Take one magnetometer sample (averaged over QS_EKF_MAG_WIN, fused as heading)."""
         if not _finite(sample.time_s, *sample.field_frd_gauss.tolist()):
             self._counters.mag_invalid += 1
             return
@@ -316,7 +323,7 @@ class Ekf:
         lin = self._lin
         innov = height_m - (-lin[LIN_POS.start + 2] + lin[LIN_BBIAS])
         ratio, dx = self._cov.fuse_scalar(_H_BARO, innov, p.baro_noise_m ** 2 / n, p.baro_gate)
-        self._ratios["baro"] = ratio
+        self._ratios["baro"] = float(ratio)
         if dx is None:
             self._counters.baro_rejected += 1
         else:
@@ -344,7 +351,7 @@ class Ekf:
         h[ATT] = jac
         r_var = p.heading_noise_rad ** 2 / n
         ratio, dx = self._cov.fuse_scalar(h, innov, r_var, p.heading_gate)
-        self._ratios["heading"] = ratio
+        self._ratios["heading"] = float(ratio)
         if dx is not None:
             self._inject(dx)
             self._counters.mag_fused += 1
@@ -352,15 +359,24 @@ class Ekf:
             return
         self._counters.mag_rejected += 1
         if self._ekf_time_s - self._last_heading_ok_s > p.heading_reset_s:
-            self._reset_yaw(innov, r_var)
+            self._reset_yaw(innov)
 
-    def _reset_yaw(self, dyaw_rad: float, var_rad2: float) -> None:
+    def _reset_yaw(self, dyaw_rad: float) -> None:
         """Turn the attitude about the NED down axis onto the magnetometer heading: when every
         heading has failed its gate for a while, the yaw estimate (with a variance too small
-        to ever accept the truth again) is what is wrong, not the magnetometer."""
+        to ever accept the truth again) is what is wrong, not the magnetometer.
+
+        Tilt and IMU biases were learned while yaw was wrong, so their uncertainty goes back
+        to the switch-on values and the filter relearns them; the new yaw inherits the tilt
+        uncertainty ×tan I (the heading is levelled with that tilt) plus the heading noise."""
+        p = self._params
         dq = fastquat.exp_rotvec(0.0, 0.0, dyaw_rad)
         self._q = np.array(fastquat.normalized(fastquat.mul(dq, self._q.tolist())))
-        self._cov.reset_states(_IDX_YAW, np.array((var_rad2,)))
+        tilt_var = p.att_init_rad ** 2
+        yaw_var = self._tan_inclination ** 2 * tilt_var + p.heading_noise_rad ** 2
+        self._cov.reset_states(_IDX_ATT_BIASES, np.array(
+            (tilt_var, tilt_var, yaw_var) + (p.gyro_bias_init_radps ** 2,) * 3
+            + (p.accel_bias_init_mps2 ** 2,) * 3))
         self._out.rotate(dq)
         self._last_heading_ok_s = self._ekf_time_s
         self._counters.yaw_resets += 1
@@ -392,7 +408,8 @@ class Ekf:
         gp, gv = p.gps_pos_gate ** 2, p.gps_vel_gate ** 2
         pos_h, pos_v = max(norm[0], norm[1]) / gp, norm[2] / gp
         vel_h, vel_v = max(norm[3], norm[4]) / gv, norm[5] / gv
-        self._ratios.update(gps_pos_h=pos_h, gps_pos_v=pos_v, gps_vel_h=vel_h, gps_vel_v=vel_v)
+        self._ratios.update(gps_pos_h=float(pos_h), gps_pos_v=float(pos_v),
+                            gps_vel_h=float(vel_h), gps_vel_v=float(vel_v))
         keep = [pos_h <= 1.0 and not reset_pos] * 2 + [pos_v <= 1.0]
         keep += [vel_h <= 1.0 and not reset_vel] * 2 + [vel_v <= 1.0 and not reset_vel]
         c.gps_pos_rejected += not (pos_h <= 1.0) and not reset_pos
@@ -443,8 +460,11 @@ class Ekf:
 
     # ------------------------------------------------------------------ outputs
     def output(self) -> EstimatorOutput:
+        """The estimate at the newest IMU sample (before alignment: identity attitude, zeros,
+        ``flags.aligned`` False)."""
         lin = self._lin
         out = self._out
+        d = self._cov.diag
         return EstimatorOutput(
             time_s=self._time_s if self._time_s is not None else float("nan"),
             pos_ned_m=out.pos_ned_m.copy(),
@@ -454,9 +474,9 @@ class Ekf:
             accel_bias_frd_mps2=lin[LIN_ABIAS].copy(),
             gyro_bias_frd_radps=lin[LIN_GBIAS].copy(),
             baro_bias_m=float(lin[LIN_BBIAS]),
-            covariance_diag=self._cov.diag,
+            covariance_diag=d,
             flags=EstimatorFlags(self._aligned, self._aligned and self._gps_aided,
-                                 all(self._convergence(self._cov.diag))),
+                                 all(self._convergence(d))),
         )
 
     def ekf_state(self) -> tuple[float | None, np.ndarray, np.ndarray]:

@@ -4,11 +4,16 @@ PX4-named parameters keep PX4's units (EKF2_GPS_DELAY in ms, EKF2_MAG_DECL in de
 EKF2_NOAID_TOUT in µs) so a value copied from a PX4 parameter file means the same thing here;
 the field names carry the unit. Defaults are tuned for quadsitl's simulated sensors (see
 simulator/params.py): a little above the simulated noise, because the filter also has to absorb
-what it does not model (integration error, GPS error correlation, hard-iron residuals).
+what it does not model (integration error, the GPS error's time correlation).
 
-Noise densities of the bias random walks are per √Hz (continuous time) so that they do not
-depend on the IMU rate; white-noise parameters are 1σ of one raw sample, as the sensor is
-specified, and the filter scales them when it averages samples.
+Noise densities of the bias random walks are per √Hz (continuous time: variance grows by
+density²·dt per step) so that they do not depend on the IMU rate — PX4 instead adds
+(dt·value)² per step, so PX4 values of EKF2_GYR_B_NOISE/EKF2_ACC_B_NOISE do not carry
+over one-to-one. White-noise
+parameters are 1σ of one raw sample, as the sensor is specified; the filter divides the
+variance by the number of samples it averages before a fusion.
+
+Names that PX4 does not have are prefixed QS_EKF_.
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ from autopilot.commander import Commander, HealthReport, Result
 from autopilot.modes import FlightMode
 from autopilot.vehicle_params import CommanderParams
 
-HEALTHY = HealthReport(True, True, True, True, True, True)
+HEALTHY = HealthReport(True, True, True, True, True, True, True)
 
 
 def healthy_commander(**params) -> Commander:
@@ -98,6 +98,6 @@ def test_land_is_allowed_on_a_degraded_estimate_but_hold_is_not():
     c = healthy_commander()
     c.arm(landed=True)
     c.takeoff()
-    c.health = HealthReport(True, True, True, True, False, False)
+    c.health = HealthReport(True, True, True, True, False, False, False)
     assert c.set_mode(FlightMode.LOITER).result == Result.TEMPORARILY_REJECTED
     assert c.land().result == Result.ACCEPTED and c.mode == FlightMode.LAND

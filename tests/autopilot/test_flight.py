@@ -18,7 +18,7 @@ def vehicle_factory(spawn):
     made = []
 
     def make(**kwargs) -> Vehicle:
-        v = Vehicle(spawn, **kwargs)
+        v = Vehicle.start(spawn, **kwargs)
         made.append(v)
         return v
 

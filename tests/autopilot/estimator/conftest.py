@@ -109,7 +109,8 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
                 yaw_sweep_period_s: float = 20.0, height_m: float = 5.0,
                 gps_outliers: dict | None = None, mag_bias_gauss=(0.0, 0.0, 0.0),
                 noise: float = 1.0, biases: float = 1.0, gyro_bias0=None, accel_bias0=None,
-                circle_radius_m: float = 0.0, circle_period_s: float = 12.0) -> Flight:
+                circle_radius_m: float = 0.0, circle_period_s: float = 12.0,
+                gps_delay_s: float = GPS_DELAY_S) -> Flight:
     """``gps_outliers`` maps a GPS fix number to an NED offset added to that fix; ``noise`` and
     ``biases`` scale every white-noise and every bias/drift term (0 gives perfect sensors);
     ``gyro_bias0``/``accel_bias0`` fix the turn-on biases instead of drawing them;
@@ -182,7 +183,7 @@ def make_flight(duration_s: float = 60.0, seed: int = 1, *, still_s: float = 3.0
     a = math.exp(-GPS_PERIOD_TICKS * IMU_DT_S / gm_tau)
     h_acc = math.hypot(0.4, 0.2) * math.sqrt(2.0)   # reported as the simulator does
     v_acc = math.hypot(0.4, 0.2) * vf
-    delay_ticks = math.ceil(GPS_DELAY_S / IMU_DT_S - 1e-9)
+    delay_ticks = math.ceil(gps_delay_s / IMU_DT_S - 1e-9)
     gps_at_tick, errors, fix_times = {}, [], []
     outliers = gps_outliers or {}
     for fix_no, k in enumerate(range(GPS_PERIOD_TICKS - 1, n, GPS_PERIOD_TICKS)):

@@ -1,0 +1,70 @@
+"""Whole-stack speed: the takeoff → 30 s hold → land flight of the end-to-end test.
+
+Prints simulated seconds per wall second for the flight (lockstep, --speed max, EKF on) and
+the autopilot's compute per sensor cycle (p50/p99, from its own perf counter), measured side by
+side in one run: processes unpinned (free to use both cores) and both pinned to one core.
+Target: ≥ 20× real time on this 2-core machine.
+
+Usage: python bench/stack_speed.py
+"""
+from __future__ import annotations
+
+import os
+import re
+import sys
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from tests.conftest import Proc  # noqa: E402
+from tests.stack import MAV, Vehicle  # noqa: E402
+
+NAN = float("nan")
+
+
+def flight(prefix: tuple[str, ...]) -> dict:
+    procs: list[Proc] = []
+
+    def spawn(*args):
+        p = Proc(list(args))
+        procs.append(p)
+        return p
+
+    v = Vehicle.start(spawn, quiet=False, prefix=prefix)
+    try:
+        v.set_param("MIS_TAKEOFF_ALT", 5.0)
+        v.wait_prearm_ok()
+        v.wait(lambda: v.truth, 30, "ground truth")
+        wall0, sim0 = time.perf_counter(), v.sim_time_s()
+        v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        v.command(MAV.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, NAN)
+        v.wait(lambda: v.truth_alt_m() > 4.8, 120, "climb")
+        v.fly_for(30.0)
+        v.command(MAV.MAV_CMD_NAV_LAND, 0, 0, 0, NAN, NAN, NAN, NAN)
+        v.wait(lambda: not v.armed, 120, "disarm")
+        wall, sim = time.perf_counter() - wall0, v.sim_time_s() - sim0
+    finally:
+        v.close()
+        outputs = [p.stop() for p in procs]
+    ap_out = outputs[0][1]
+    m = re.search(r"cycle compute p50 (\d+) us, p99 (\d+) us", ap_out)
+    return {"sim_s": sim, "wall_s": wall, "rtf": sim / wall,
+            "p50_us": float(m.group(1)) if m else NAN, "p99_us": float(m.group(2)) if m else NAN}
+
+
+def main() -> None:
+    rows = [("unpinned (2 cores)", flight(())),
+            ("both on core 0", flight(("taskset", "-c", "0")))]
+    print(f"{'processes':<22}{'sim s':>8}{'wall s':>8}{'× real time':>13}"
+          f"{'AP cycle p50':>14}{'p99':>8}")
+    for name, r in rows:
+        print(f"{name:<22}{r['sim_s']:>8.1f}{r['wall_s']:>8.2f}{r['rtf']:>13.1f}"
+              f"{r['p50_us']:>11.0f} us{r['p99_us']:>5.0f} us")
+    best = max(r["rtf"] for _, r in rows)
+    print(f"ratio unpinned / one core: {rows[0][1]['rtf'] / rows[1][1]['rtf']:.2f}")
+    print(f"target ≥ 20× real time: {'met' if best >= 20 else 'NOT met'} (best {best:.1f}×)")
+
+
+if __name__ == "__main__":
+    main()
