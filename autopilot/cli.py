@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 
 from autopilot.node import ApConfig, AutopilotNode
 from quadsitl.airframe import AirframeError, available_airframes
+from quadsitl.cliargs import parse_param, stop_on_signals
 from quadsitl.paramspec import ParamError
 
 
@@ -16,14 +16,6 @@ def parse_hostport(text: str) -> tuple[str, int]:
         return host, int(port)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT, got {text!r}") from exc
-
-
-def parse_param(text: str) -> tuple[str, float]:
-    name, _, value = text.partition("=")
-    try:
-        return name.strip(), float(value)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from exc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,11 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot: {exc}", file=sys.stderr)
         return 2
 
-    def stop(signum, frame):
-        node.stop_requested = True
-
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
+    stop_on_signals(node)
     if not args.quiet:
         print(f"autopilot: system {node.sysid}, simulator link {node.sim.sock.getsockname()}, "
               f"GCS link {node.gcs.sock.getsockname()}, API link {node.api.sock.getsockname()}",

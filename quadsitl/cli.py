@@ -8,16 +8,11 @@ import sys
 import time
 
 from quadsitl.airframe import available_airframes
+from quadsitl.cliargs import parse_triple
 
 
 def _triple(text: str) -> str:
-    parts = text.split(",")
-    try:
-        if len(parts) != 3:
-            raise ValueError
-        [float(p) for p in parts]
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}") from exc
+    parse_triple(text)  # validate here; the child processes parse it again
     return text
 
 

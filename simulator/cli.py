@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 
 from quadsitl.airframe import AirframeError, available_airframes
+from quadsitl.cliargs import parse_param, parse_triple, stop_on_signals
 from quadsitl.paramspec import ParamError
 from simulator.node import DEFAULT_HOME, SimConfig, SimulatorNode
 from simulator.params import SimParamStore
@@ -21,22 +21,6 @@ def parse_speed(text: str) -> float | None:
     if not v > 0:
         raise argparse.ArgumentTypeError("speed must be positive")
     return v
-
-
-def parse_triple(text: str) -> tuple[float, float, float]:
-    try:
-        a, b, c = (float(p) for p in text.split(","))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}") from exc
-    return a, b, c
-
-
-def parse_param(text: str) -> tuple[str, float]:
-    name, sep, value = text.partition("=")
-    try:
-        return name.strip(), float(value)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}") from exc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,11 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"simulator: {exc}", file=sys.stderr)
         return 2
 
-    def stop(signum, frame):
-        node.stop_requested = True
-
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
+    stop_on_signals(node)
     if not args.quiet:
         peer = node.hil.peer or "(waiting for the autopilot to send first)"
         print(f"simulator: airframe {node.af.name}, HIL link {args.link or 'udpout'} -> {peer}, "

@@ -8,18 +8,18 @@ import math
 
 import numpy as np
 
-from autopilot.estimator.state import ABIAS, ATT, BBIAS, GBIAS, N_ERR, VEL
+from autopilot.estimator.state import ABIAS, ATT, BBIAS, GBIAS, N_ERR, POS, VEL
 
 # Variances are kept above this so rounding can never drive one negative.
 _VAR_FLOOR = 1e-14
 
 # Flat indices into F (row-major 16×16) of the blocks that change every step, in the order
-# _fill_transition writes their values.
+# predict() writes their values: ∂δθ/∂δb_g, ∂δv/∂δθ, ∂δv/∂δb_a (3×3 each), ∂δp/∂δv (diagonal).
 _R_ROWS = [(r, c) for r in range(3) for c in range(3)]
-_IDX_ATT_GBIAS = [(0 + r) * N_ERR + (9 + c) for r, c in _R_ROWS]
-_IDX_VEL_ATT = [(3 + r) * N_ERR + (0 + c) for r, c in _R_ROWS]
-_IDX_VEL_ABIAS = [(3 + r) * N_ERR + (12 + c) for r, c in _R_ROWS]
-_IDX_POS_VEL = [(6 + i) * N_ERR + (3 + i) for i in range(3)]
+_IDX_ATT_GBIAS = [(ATT.start + r) * N_ERR + (GBIAS.start + c) for r, c in _R_ROWS]
+_IDX_VEL_ATT = [(VEL.start + r) * N_ERR + (ATT.start + c) for r, c in _R_ROWS]
+_IDX_VEL_ABIAS = [(VEL.start + r) * N_ERR + (ABIAS.start + c) for r, c in _R_ROWS]
+_IDX_POS_VEL = [(POS.start + i) * N_ERR + (VEL.start + i) for i in range(3)]
 _F_STEP_IDX = np.array(_IDX_ATT_GBIAS + _IDX_VEL_ATT + _IDX_VEL_ABIAS + _IDX_POS_VEL)
 
 

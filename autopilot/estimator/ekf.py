@@ -53,6 +53,10 @@ from quadsitl.rotation import quat_normalize
 
 # IMU steps outside (0, this] are treated as a broken stream, not integrated.
 MAX_IMU_DT_S = 0.1
+# IMU readings beyond any real sensor's range (ICM-2060x: ±35 rad/s, ±157 m/s²) are garbage,
+# and the IMU has no innovation gate to catch them.
+MAX_RATE_RADPS = 50.0
+MAX_ACCEL_MPS2 = 250.0
 # A measurement whose validity time the EKF has passed by more than this is dropped as late
 # (it can only happen when a delay parameter is wrong or samples arrive out of order).
 LATE_TOLERANCE_S = 0.02
@@ -208,8 +212,10 @@ class Ekf:
     def update_imu(self, sample: ImuSample, dt_s: float) -> None:
         """Advance by one IMU sample covering (time_s − dt_s, time_s]."""
         a, g, t = sample.accel_frd_mps2, sample.gyro_frd_radps, sample.time_s
-        if (not _finite(t, dt_s, *a.tolist(), *g.tolist()) or not 0.0 < dt_s <= MAX_IMU_DT_S
-                or (self._time_s is not None and t <= self._time_s)):
+        al, gl = a.tolist(), g.tolist()
+        if (not _finite(t, dt_s, *al, *gl) or not 0.0 < dt_s <= MAX_IMU_DT_S
+                or (self._time_s is not None and t <= self._time_s)
+                or max(map(abs, gl)) > MAX_RATE_RADPS or max(map(abs, al)) > MAX_ACCEL_MPS2):
             self._counters.imu_invalid += 1
             return
         if not self._aligned:

@@ -1,8 +1,9 @@
 """Magnetic heading: the direction of the horizontal field, compared with the declination.
 
-Only one scalar of the 3-axis reading is fused (PX4's heading fusion, EKF2_MAG_TYPE = 1), so
-the field magnitude and dip never enter and a hard-iron offset or a local field anomaly can
-only bend one direction.
+Only one scalar of the 3-axis reading is fused (PX4's heading fusion, EKF2_MAG_TYPE = 1): the
+measured field strength and dip never enter. Hard-iron offsets are not estimated (that needs
+3-axis fusion with body-field states, observable only while yawing); an uncorrected offset b
+shows up as a heading error of about b / horizontal field.
 
 The field is levelled with the filter's own attitude, so the measured heading depends on the
 tilt estimate as well as on yaw: with the field dipping at inclination I, a tilt error ε about

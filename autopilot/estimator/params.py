@@ -8,10 +8,9 @@ what it does not model (integration error, the GPS error's time correlation).
 
 Noise densities of the bias random walks are per √Hz (continuous time: variance grows by
 density²·dt per step) so that they do not depend on the IMU rate — PX4 instead adds
-(dt·value)² per step, so PX4 values of EKF2_GYR_B_NOISE/EKF2_ACC_B_NOISE do not carry
-over one-to-one. White-noise
-parameters are 1σ of one raw sample, as the sensor is specified; the filter divides the
-variance by the number of samples it averages before a fusion.
+(dt·value)² per step, so PX4 values of EKF2_GYR_B_NOISE/EKF2_ACC_B_NOISE do not carry over
+one-to-one. White-noise parameters are 1σ of one raw sample, as the sensor is specified; the
+filter divides the variance by the number of samples it averages before a fusion.
 
 Names that PX4 does not have are prefixed QS_EKF_.
 """

@@ -13,20 +13,6 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 NAN = float("nan")
 
 
-@pytest.fixture
-def vehicle_factory(spawn):
-    made = []
-
-    def make(**kwargs) -> Vehicle:
-        v = Vehicle.start(spawn, **kwargs)
-        made.append(v)
-        return v
-
-    yield make
-    for v in made:
-        v.close()
-
-
 def takeoff_hold_land(v: Vehicle, hold_tolerance_m: float) -> dict:
     assert v.set_param("MIS_TAKEOFF_ALT", 5.0) == 5.0
     v.wait_prearm_ok()

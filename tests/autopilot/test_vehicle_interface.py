@@ -10,20 +10,6 @@ from tests.stack import MAV, Vehicle
 pytestmark = pytest.mark.integration
 
 
-@pytest.fixture
-def vehicle_factory(spawn):
-    made = []
-
-    def make(**kwargs) -> Vehicle:
-        v = Vehicle.start(spawn, **kwargs)
-        made.append(v)
-        return v
-
-    yield make
-    for v in made:
-        v.close()
-
-
 def test_heartbeat_says_px4_quadrotor_in_hold_and_standby(vehicle_factory):
     v = vehicle_factory()
     hb = v.wait_message("HEARTBEAT")

@@ -206,7 +206,7 @@ def test_non_finite_samples_are_rejected_without_corrupting_the_state(flight_too
                                                                                     fl)) + 0.1
 
 
-def test_bad_time_steps_are_rejected(flight_tools):
+def test_bad_time_steps_and_impossible_readings_are_rejected(flight_tools):
     ekf = new_ekf(flight_tools)
     ekf.reset(q_wxyz=[1.0, 0.0, 0.0, 0.0])
     still = ([0.0, 0.0, -9.80665], [0.0, 0.0, 0.0])
@@ -216,7 +216,8 @@ def test_bad_time_steps_are_rejected(flight_tools):
     ekf.update_imu(ImuSample(1.004, *still), 0.0)     # zero step
     ekf.update_imu(ImuSample(1.008, *still), 5.0)     # absurd step
     ekf.update_imu(ImuSample(1.012, *still), NAN)
-    assert ekf.status().counters.imu_invalid == 5
+    ekf.update_imu(ImuSample(1.016, [0.0, 0.0, -9.8], [1e6, 0.0, 0.0]), 0.004)  # out of range
+    assert ekf.status().counters.imu_invalid == 6
     assert ekf.output().time_s == 1.0
 
 
