@@ -7,6 +7,7 @@ Every HIL_SENSOR is answered by exactly one HIL_ACTUATOR_CONTROLS stamped with i
 """
 from __future__ import annotations
 
+import gc
 import math
 import os
 import select
@@ -416,26 +417,37 @@ class AutopilotNode:
                 self.sim.counters.ignored_messages += 1
 
     # ---- main loop -------------------------------------------------------------------------
+    def _spin_for_sim(self) -> bool:
+        """Poll briefly for the simulator: in lockstep its answer comes within a tick's
+        compute, and waking a sleeping process on another core costs more than that."""
+        deadline = time.perf_counter() + self._spin_s
+        while time.perf_counter() < deadline:
+            msgs = self.sim.receive(max_datagrams=1)
+            if msgs:
+                self._handle_sim(msgs)
+                return True
+        return False
+
     def run(self) -> None:
+        # Everything built so far lives for the whole run: keep the cyclic collector from
+        # re-scanning it at every full collection (those scans were the p99 cycle times).
+        gc.collect()
+        gc.freeze()
         socks = [self.sim.sock, self.gcs.sock, self.api.sock]
         last_hello = 0.0
         try:
             while not self.stop_requested:
-                if self._spin_s > 0.0:
-                    deadline = time.perf_counter() + self._spin_s
-                    while time.perf_counter() < deadline:
-                        msgs = self.sim.receive(max_datagrams=1)
-                        if msgs:
-                            self._handle_sim(msgs)
-                            break
-                ready, _, _ = select.select(socks, [], [], 0.05)
+                timeout = 0.05
+                if self._spin_s > 0.0 and self._spin_for_sim():
+                    timeout = 0.0  # the next sensor message is due soon: poll, don't sleep
+                ready, _, _ = select.select(socks, [], [], timeout)
                 if self.sim.sock in ready:
                     self._handle_sim(self.sim.receive())
                 if self.gcs.sock in ready:
                     self._handle_gcs(self.gcs)
                 if self.api.sock in ready:
                     self._handle_gcs(self.api)
-                if not ready and time.monotonic() - last_hello > 1.0:
+                if not ready and timeout > 0.0 and time.monotonic() - last_hello > 1.0:
                     # No simulated time is passing (simulator absent or waiting): keep the
                     # links alive on wall time — a link timer, and the udpout first word.
                     last_hello = time.monotonic()

@@ -8,6 +8,7 @@ long the autopilot took to start; the last HIL_SENSOR is repeated meanwhile.
 """
 from __future__ import annotations
 
+import gc
 import math
 import os
 import select
@@ -328,6 +329,10 @@ class SimulatorNode:
         }
 
     def run(self) -> SimStats:
+        # Everything built so far lives for the whole run: keep the cyclic collector from
+        # re-scanning it at every full collection (those scans were the p99 cycle times).
+        gc.collect()
+        gc.freeze()
         end_us = None if self.cfg.duration_s is None else int(self.cfg.duration_s * 1e6)
         poll_every = max(1, int(0.02 / self.dt_s))
         try:

@@ -83,6 +83,15 @@ _LIN_VEL_POS = slice(LIN_VEL.start, LIN_POS.stop)   # [vel, pos] are adjacent in
 assert LIN_POS.start == LIN_VEL.stop
 
 
+def _combine(samples: list) -> tuple:
+    """One EKF step from consecutive IMU samples: summed interval, mean rate and specific
+    force (delta angle and velocity over the interval; coning/sculling are negligible here)."""
+    dt = sum(s[1] for s in samples)
+    gyro = sum(s[2] * s[1] for s in samples) / dt
+    accel = sum(s[3] * s[1] for s in samples) / dt
+    return samples[-1][0], dt, gyro, accel, samples[-1][4]
+
+
 def _finite(*values: float) -> bool:
     return math.isfinite(sum(values))
 
@@ -234,8 +243,12 @@ class Ekf:
         fifo = self._imu_fifo
         fifo.append((t, dt_s, g, a, index))
         newest_due = t - self._horizon_s + 1e-9
-        while fifo and fifo[0][0] <= newest_due:
-            self._ekf_step(*fifo.popleft())
+        n = self._params.imu_downsample
+        while len(fifo) >= n and fifo[n - 1][0] <= newest_due:
+            if n == 1:
+                self._ekf_step(*fifo.popleft())
+            else:
+                self._ekf_step(*_combine([fifo.popleft() for _ in range(n)]))
 
     def _ekf_step(self, t: float, dt_s: float, gyro: np.ndarray, accel: np.ndarray,
                   index: int) -> None:
