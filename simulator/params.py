@@ -21,18 +21,22 @@ class ImuParams:
                                 "gyro bias random walk density")
     accel_noise_mps2: float = param("SIM_ACC_NOISE", 0.03, 0.0, 5.0, "m/s²",
                                     "accelerometer white noise, 1σ per sample")
-    accel_bias_mps2: float = param("SIM_ACC_BIAS", 0.05, 0.0, 2.0, "m/s²",
-                                   "accelerometer turn-on bias bound per axis (uniform)")
-    accel_bias_rw: float = param("SIM_ACC_RW", 0.006, 0.0, 1.0, "m/s³/√Hz",
-                                 "accelerometer bias random walk density")
+    # Like the compass, a real autopilot's accelerometer is calibrated; the default is the
+    # residual a six-face calibration leaves. Raise it to test an uncalibrated sensor.
+    accel_bias_mps2: float = param("SIM_ACC_BIAS", 0.02, 0.0, 2.0, "m/s²",
+                                   "accelerometer bias left after calibration, bound per axis")
+    accel_bias_rw: float = param("SIM_ACC_RW", 3e-4, 0.0, 1.0, "m/s³/√Hz",
+                                 "accelerometer bias random walk density (≈0.007 m/s² in 10 min)")
 
 
 @dataclass(frozen=True)
 class MagParams:
     noise_gauss: float = param("SIM_MAG_NOISE", 0.003, 0.0, 1.0, "gauss",
                                "magnetometer white noise, 1σ per axis per sample")
-    bias_gauss: float = param("SIM_MAG_BIAS", 0.005, 0.0, 1.0, "gauss",
-                              "residual hard-iron offset bound per axis (uniform)")
+    # A real autopilot's compass calibration removes the hard-iron offset; what is left over
+    # (≈0.3° of heading here) is the default. Raise it to test an uncalibrated compass.
+    bias_gauss: float = param("SIM_MAG_BIAS", 0.001, 0.0, 1.0, "gauss",
+                              "hard-iron offset left after calibration, bound per axis (uniform)")
     fail: int = param("SIM_MAG_FAIL", 0, 0, 2, "", "0 ok, 1 no data, 2 stuck at last value",
                       is_int=True)
 

@@ -1,0 +1,82 @@
+"""The EKF on the simulator's real sensor models, flying: errors against ground truth.
+
+Both nodes run in this process (tests/cosim.py) so every tick can compare the estimate with
+the truth; they still talk over their loopback UDP links."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadsitl.rotation import quat_from_euler, quat_multiply
+from tests.cosim import LockstepPair
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture
+def pair_factory():
+    made = []
+
+    def make(**kwargs) -> LockstepPair:
+        p = LockstepPair(**kwargs)
+        made.append(p)
+        return p
+
+    yield make
+    for p in made:
+        p.close()
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_sixty_second_hover_estimate_beats_gps_and_holds_height_and_attitude(pair_factory, seed):
+    p = pair_factory(seed=seed)
+    p.run(10.0)
+    p.arm_and_take_off(5.0)
+    p.run(15.0)
+    fix_errors = []
+    measure = p.sim.gps._measure
+
+    def recording_measure(time_us, pos_ned_m, vel_ned_mps):
+        fix = measure(time_us, pos_ned_m, vel_ned_mps)
+        n, e, _ = p.sim.ltp.ned_from_geodetic(fix.lat_deg, fix.lon_deg, fix.alt_amsl_m)
+        fix_errors.append(math.hypot(n - pos_ned_m[0], e - pos_ned_m[1]))
+        return fix
+
+    p.sim.gps._measure = recording_measure  # observe the receiver, change nothing
+    horizontal, vertical, attitude = [], [], []
+
+    def sample():
+        est = p.ap.ekf.output()
+        truth = p.truth_in_autopilot_frame()
+        horizontal.append(math.hypot(est.pos_ned_m[0] - truth[0], est.pos_ned_m[1] - truth[1]))
+        vertical.append(-est.pos_ned_m[2] - p.true_height_change_m())
+        attitude.append(float(np.linalg.norm(p.attitude_error_rad())))
+
+    p.run(60.0, each=sample)
+    rms = lambda v: math.sqrt(float(np.mean(np.square(v))))  # noqa: E731
+    assert len(fix_errors) == pytest.approx(600, abs=2)
+    assert rms(horizontal) < rms(fix_errors), (rms(horizontal), rms(fix_errors))
+    assert rms(vertical) < 0.3
+    assert math.degrees(rms(attitude)) < 1.0
+
+
+@pytest.mark.parametrize("axis", ["roll", "pitch", "yaw"])
+def test_estimate_recovers_from_a_thirty_degree_attitude_error_within_ten_seconds(pair_factory,
+                                                                                   axis):
+    # Fly on ground truth so the wrong estimate cannot upset the vehicle while it recovers.
+    p = pair_factory(seed=3, ap_params={"QS_EST_TRUTH": 1})
+    p.run(10.0)
+    p.arm_and_take_off(5.0)
+    p.run(15.0)
+    est = p.ap.ekf.output()
+    error = {"roll": (0.5236, 0, 0), "pitch": (0, 0.5236, 0), "yaw": (0, 0, 0.5236)}[axis]
+    q_wrong = quat_multiply(quat_from_euler(*error), p.sim.stepper.x[6:10])
+    p.ap.ekf.reset(q_wxyz=q_wrong, pos_ned_m=est.pos_ned_m, vel_ned_mps=est.vel_ned_mps,
+                   att_std_rad=0.5236)
+    assert math.degrees(np.linalg.norm(p.attitude_error_rad())) == pytest.approx(30, abs=1.5)
+    errors = []
+    p.run(12.0, each=lambda: errors.append(math.degrees(np.linalg.norm(p.attitude_error_rad()))))
+    converged_at = next(k for k in range(len(errors)) if max(errors[k:]) < 2.0) * 0.004
+    assert converged_at < 10.0
