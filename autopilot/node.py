@@ -129,6 +129,8 @@ class AutopilotNode:
         self._gps_ok = False
         self._last_gps_us = -10**12
         self._last_mag_us = -10**12
+        self._last_accel_us = -10**12
+        self._last_gyro_us = -10**12
         self._truth = None
         self._battery = (0.0, 0.0, -1)
         self.home: tuple | None = None
@@ -201,6 +203,10 @@ class AutopilotNode:
         self.time_us = t_us
         t_s = t_us * 1e-6
         f = m.fields_updated
+        if f & 0x07 == 0x07:
+            self._last_accel_us = t_us
+        if f & 0x38 == 0x38:
+            self._last_gyro_us = t_us
         self.ekf.update_imu(ImuSample(t_s, (m.xacc, m.yacc, m.zacc),
                                       (m.xgyro, m.ygyro, m.zgyro)), dt_s)
         if f & 0x1C0 == 0x1C0:
@@ -242,7 +248,8 @@ class AutopilotNode:
         position_ok = truth_ok or (out.flags.aligned and out.flags.gps_aided
                                    and float(max(pos_std[0], pos_std[1])) < POSITION_VALID_STD_M)
         self.commander.health = HealthReport(
-            gyro_ok=True, accel_ok=True,
+            gyro_ok=self.time_us - self._last_gyro_us < 100_000,
+            accel_ok=self.time_us - self._last_accel_us < 100_000,
             mag_ok=self.time_us - self._last_mag_us < 500_000,
             baro_ok=self._baro_ref_m is not None,
             gps_ok=self._gps_ok and self.time_us - self._last_gps_us < 1_000_000,
