@@ -1,0 +1,65 @@
+"""One mission item as MAVLink carries it (MISSION_ITEM_INT), shared by the vehicle's mission
+store and the ground-station tools, so a file, an upload and a download mean the same thing.
+
+Global frames carry latitude/longitude as degrees × 1e7 in ``x``/``y``; local frames metres
+× 1e4 (MISSION_ITEM_INT's convention). ``z`` is a float altitude (m) in the frame's datum.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+MISSION_TYPE_MISSION = 0
+MISSION_TYPE_FENCE = 1
+MISSION_TYPE_RALLY = 2
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    seq: int
+    frame: int          # MAV_FRAME
+    command: int        # MAV_CMD
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    mission_type: int = MISSION_TYPE_MISSION
+
+    def with_seq(self, seq: int) -> "MissionItem":
+        return replace(self, seq=seq)
+
+    @property
+    def lat_deg(self) -> float:
+        return self.x * 1e-7
+
+    @property
+    def lon_deg(self) -> float:
+        return self.y * 1e-7
+
+    def to_message_fields(self) -> dict:
+        """Keyword arguments of pymavlink's MISSION_ITEM_INT (less target system/component)."""
+        return {"seq": self.seq, "frame": self.frame, "command": self.command,
+                "current": self.current, "autocontinue": self.autocontinue,
+                "param1": self.param1, "param2": self.param2, "param3": self.param3,
+                "param4": self.param4, "x": self.x, "y": self.y, "z": self.z,
+                "mission_type": self.mission_type}
+
+    @classmethod
+    def from_message(cls, m) -> "MissionItem":
+        """From a MISSION_ITEM_INT (or a legacy MISSION_ITEM, converted to the INT form)."""
+        x, y = m.x, m.y
+        if m.get_type() == "MISSION_ITEM":
+            scale = 1e7 if m.frame in GLOBAL_FRAMES else 1e4
+            x, y = int(round(m.x * scale)), int(round(m.y * scale))
+        return cls(m.seq, m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2,
+                   m.param3, m.param4, int(x), int(y), float(m.z),
+                   getattr(m, "mission_type", MISSION_TYPE_MISSION))
+
+
+# MAV_FRAME values whose x/y are latitude/longitude.
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  # GLOBAL, GLOBAL_RELATIVE_ALT, GLOBAL_INT,
+#                                                 GLOBAL_RELATIVE_ALT_INT, GLOBAL_TERRAIN_ALT(_INT)
