@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the API/offboard link sends first (default 127.0.0.1:14540+I)")
     p.add_argument("--param", type=parse_param, action="append", default=[], metavar="NAME=VALUE",
                    help="set a parameter at start (repeatable), e.g. MIS_TAKEOFF_ALT=5")
+    p.add_argument("--storage-dir", default=None, metavar="DIR",
+                   help="parameters (and missions) persist here across restarts (default: none)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
 
@@ -48,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         node = AutopilotNode(ApConfig(instance=args.instance, airframe=args.airframe, sim=args.sim,
                                       gcs_bind=args.gcs_bind, gcs_remote=args.gcs_remote,
-                                      api_remote=args.api_remote, params=dict(args.param)))
+                                      api_remote=args.api_remote, params=dict(args.param),
+                                      storage_dir=args.storage_dir))
     except (AirframeError, ParamError, ValueError, OSError) as exc:
         print(f"autopilot: {exc}", file=sys.stderr)
         return 2

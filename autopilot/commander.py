@@ -26,6 +26,7 @@ class Result(IntEnum):
 class Outcome:
     result: Result
     reason: str = ""
+    follow_up: tuple = ()   # messages to send after the COMMAND_ACK (requested messages)
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,8 @@ class HealthReport:
         return ""
 
 
-POSITION_MODES = {FlightMode.TAKEOFF, FlightMode.LOITER, FlightMode.LAND}
+POSITION_MODES = {FlightMode.TAKEOFF, FlightMode.LOITER, FlightMode.LAND, FlightMode.RTL,
+                  FlightMode.MISSION}
 
 
 class Commander:
@@ -98,7 +100,7 @@ class Commander:
             self._event(why)
             return Outcome(Result.DENIED, why)
         self.armed = False
-        if self.mode in (FlightMode.LAND, FlightMode.TAKEOFF):
+        if self.mode in (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL):
             self.mode = FlightMode.LOITER
         self._event(f"Disarmed by {reason}")
         return Outcome(Result.ACCEPTED)
@@ -112,8 +114,8 @@ class Commander:
             why = f"Switching to {mode.name} is not supported yet"
             self._event(why)
             return Outcome(Result.DENIED, why)
-        if mode == FlightMode.TAKEOFF and not self.armed:
-            return Outcome(Result.TEMPORARILY_REJECTED, "Takeoff denied: disarmed")
+        if mode in (FlightMode.TAKEOFF, FlightMode.RTL) and not self.armed:
+            return Outcome(Result.TEMPORARILY_REJECTED, f"{mode.name} denied: disarmed")
         if not self.health.position_ok and mode != FlightMode.LAND:
             # Landing needs no horizontal position; PX4 lands on a degraded estimate too.
             why = f"{mode.name} denied: no valid position estimate"

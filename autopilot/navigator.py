@@ -1,15 +1,17 @@
-"""Setpoints of the autonomous modes: takeoff climb, position hold, landing descent.
+"""Setpoints of the autonomous modes: takeoff, hold (and reposition), land, RTL, mission.
 
-PX4 trajectory_setpoint semantics (NaN = not controlled). Takeoff ramps the height setpoint at
-MPC_TKO_SPEED with a matching velocity feed-forward so the vehicle climbs without overshoot;
-landing holds the horizontal position and descends at MPC_LAND_SPEED under velocity control.
+PX4 trajectory_setpoint semantics (NaN = not controlled). Every move is a LineSegment: the
+setpoint travels at the mode's speed and brakes into its end, with velocity feed-forward.
+Landing holds the horizontal position and descends at MPC_LAND_SPEED under velocity control.
 """
 from __future__ import annotations
 
 import math
 
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
+from autopilot.mission_executor import MissionExecutor
 from autopilot.modes import FlightMode
+from autopilot.trajectory import LineSegment
 from autopilot.vehicle_params import NavigationParams
 from quadsitl.rotation import euler_from_quat
 
@@ -23,45 +25,110 @@ class Navigator:
         self.hold_ned_m = (0.0, 0.0, 0.0)
         self.hold_yaw_rad = 0.0
         self.takeoff_target_z_m = 0.0
-        self._z_sp = 0.0
+        self.home_ned_m = (0.0, 0.0, 0.0)
+        self.mission: MissionExecutor | None = None
+        self._segment: LineSegment | None = None
+        self._sp = (0.0, 0.0, 0.0)
+        self._rtl_phase = ""
+        self._landing = False
 
-    def enter(self, mode: FlightMode, state: VehicleState, takeoff_target_z_m: float = NAN):
-        """Capture what the new mode holds: the present position and heading."""
+    # ---- mode entry ---------------------------------------------------------------------
+    def enter(self, mode: FlightMode, state: VehicleState, takeoff_target_z_m: float = NAN,
+              mission: MissionExecutor | None = None, mission_index: int = 0) -> None:
+        """Set up the new mode from the present position and heading."""
         self.hold_yaw_rad = euler_from_quat(state.q_wxyz)[2]
-        x, y, z = (float(v) for v in state.pos_ned_m)
+        here = tuple(float(v) for v in state.pos_ned_m)
+        p = self.params
+        self._landing = False
+        self._segment = None
         if mode == FlightMode.TAKEOFF:
             self.takeoff_target_z_m = takeoff_target_z_m
-            self.hold_ned_m = (x, y, takeoff_target_z_m)
-            self._z_sp = z
-        elif mode == FlightMode.LOITER and self.hold_ned_m[2] == self.takeoff_target_z_m \
-                and abs(z - self.takeoff_target_z_m) < 2 * self.params.takeoff_acceptance_m:
-            pass  # keep the takeoff point exactly, not wherever the climb ended
-        else:
-            self.hold_ned_m = (x, y, z)
+            self.hold_ned_m = (here[0], here[1], takeoff_target_z_m)
+            self._segment = LineSegment(here, self.hold_ned_m, p.takeoff_speed_mps,
+                                        TAKEOFF_BRAKE_MPS2)
+        elif mode == FlightMode.LOITER:
+            if not (self.hold_ned_m[2] == self.takeoff_target_z_m and self._near(here, 0.6)):
+                self.hold_ned_m = here  # not just after a takeoff: hold where we are
+        elif mode == FlightMode.LAND:
+            self.hold_ned_m = here
+        elif mode == FlightMode.RTL:
+            self._sp = here
+            self._start_rtl(here)
+        elif mode == FlightMode.MISSION and mission is not None:
+            self.mission = mission
+            mission.start(mission_index, here, self.hold_yaw_rad)
+        self._sp = here if self._segment is None else self._segment.start
 
-    def takeoff_reached(self, state: VehicleState) -> bool:
-        return abs(float(state.pos_ned_m[2]) - self.takeoff_target_z_m) \
-            < self.params.takeoff_acceptance_m and self._z_sp == self.takeoff_target_z_m
+    def _near(self, here, dist_m: float) -> bool:
+        return math.dist(here, self.hold_ned_m) < dist_m
 
-    def update(self, mode: FlightMode, dt_s: float) -> TrajectorySetpoint:
+    def reposition(self, target_ned_m, state: VehicleState, speed_mps: float = NAN) -> None:
+        """Fly to ``target_ned_m`` and hold there (DO_REPOSITION in HOLD)."""
+        here = tuple(float(v) for v in state.pos_ned_m)
+        speed = speed_mps if math.isfinite(speed_mps) and speed_mps > 0 else \
+            self.params.cruise_speed_mps
+        self._segment = LineSegment(here, target_ned_m, speed, self.params.acc_hor_mps2 / 2)
+        self.hold_ned_m = tuple(float(v) for v in target_ned_m)
+
+    # ---- RTL ----------------------------------------------------------------------------
+    def _start_rtl(self, here) -> None:
         p = self.params
-        x, y, z = self.hold_ned_m
-        if mode == FlightMode.TAKEOFF:
-            # Climb at MPC_TKO_SPEED, braking at TAKEOFF_BRAKE_MPS2 into the target so the
-            # setpoint arrives with zero speed (a ramp that stops dead overshoots).
-            remaining = self.takeoff_target_z_m - self._z_sp
-            speed = min(p.takeoff_speed_mps, math.sqrt(2.0 * TAKEOFF_BRAKE_MPS2 * abs(remaining)))
-            step = speed * dt_s
-            if abs(remaining) <= step or abs(remaining) < 1e-3:
-                self._z_sp = self.takeoff_target_z_m
-                vz = 0.0
-            else:
-                self._z_sp += math.copysign(step, remaining)
-                vz = math.copysign(speed, remaining)
-            return TrajectorySetpoint(pos_ned_m=(x, y, self._z_sp), vel_ned_mps=(0.0, 0.0, vz),
-                                      yaw_rad=self.hold_yaw_rad)
-        if mode == FlightMode.LAND:
-            return TrajectorySetpoint(pos_ned_m=(x, y, NAN), vel_ned_mps=(NAN, NAN, p.land_speed_mps),
-                                      yaw_rad=self.hold_yaw_rad)
-        return TrajectorySetpoint(pos_ned_m=(x, y, z), vel_ned_mps=(0.0, 0.0, 0.0),
+        home_z = self.home_ned_m[2]
+        climb_z = min(here[2], home_z - p.rtl_return_alt_m)
+        self._rtl_phase = "climb"
+        self._segment = LineSegment(here, (here[0], here[1], climb_z), p.auto_up_mps,
+                                    TAKEOFF_BRAKE_MPS2)
+
+    def _rtl_next(self) -> None:
+        p = self.params
+        end = self._segment.end
+        home = self.home_ned_m
+        if self._rtl_phase == "climb":
+            self._rtl_phase = "return"
+            self._segment = LineSegment(end, (home[0], home[1], end[2]), p.cruise_speed_mps,
+                                        p.acc_hor_mps2 / 2)
+        elif self._rtl_phase == "return":
+            self._rtl_phase = "descend"
+            descend_z = max(end[2], home[2] - p.rtl_descend_alt_m)
+            self._segment = LineSegment(end, (home[0], home[1], descend_z), p.auto_down_mps,
+                                        TAKEOFF_BRAKE_MPS2)
+        elif self._rtl_phase == "descend":
+            self._rtl_phase = "land"
+            self.hold_ned_m = end
+            self._landing = True
+
+    # ---- queries ------------------------------------------------------------------------
+    def takeoff_reached(self, state: VehicleState) -> bool:
+        return (abs(float(state.pos_ned_m[2]) - self.takeoff_target_z_m)
+                < self.params.takeoff_acceptance_m
+                and self._segment is not None and self._segment.done)
+
+    @property
+    def rtl_landing(self) -> bool:
+        return self._rtl_phase == "land"
+
+    # ---- setpoints ----------------------------------------------------------------------
+    def _land_setpoint(self) -> TrajectorySetpoint:
+        x, y, _ = self.hold_ned_m
+        return TrajectorySetpoint(pos_ned_m=(x, y, NAN),
+                                  vel_ned_mps=(NAN, NAN, self.params.land_speed_mps),
                                   yaw_rad=self.hold_yaw_rad)
+
+    def update(self, mode: FlightMode, dt_s: float, pos_ned_m=None,
+               landed: bool = False) -> TrajectorySetpoint:
+        if mode == FlightMode.LAND or (mode == FlightMode.RTL and self._landing):
+            return self._land_setpoint()
+        if mode == FlightMode.MISSION and self.mission is not None:
+            return self.mission.update(pos_ned_m if pos_ned_m is not None else self._sp,
+                                       landed, dt_s)
+        if self._segment is not None and mode in (FlightMode.TAKEOFF, FlightMode.LOITER,
+                                                  FlightMode.RTL):
+            self._sp, vel = self._segment.step(dt_s)
+            if mode == FlightMode.RTL and self._segment.done:
+                self._rtl_next()
+            return TrajectorySetpoint(pos_ned_m=self._sp, vel_ned_mps=vel,
+                                      yaw_rad=self.hold_yaw_rad)
+        return TrajectorySetpoint(pos_ned_m=self.hold_ned_m, vel_ned_mps=(0.0, 0.0, 0.0),
+                                  yaw_rad=self.hold_yaw_rad)
+
+

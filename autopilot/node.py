@@ -16,21 +16,27 @@ from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
+from pymavlink.dialects.v20 import development as mavlink_dev
 
 from autopilot import telemetry
+from autopilot.commands import PX4_VERSION, CommandHandler
+from autopilot.mission_executor import MissionExecutor
+from autopilot.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ, MSG_IDS, SIM_RATES_HZ, Stream
 from autopilot.commander import Commander, HealthReport, Outcome, Result
 from autopilot.control.cascade import CascadedPid, TrajectorySetpoint, VehicleState
 from autopilot.estimator import BaroSample, Ekf, EkfParams, GpsSample, ImuSample, MagSample
 from autopilot.land_detector import LandDetector
 from autopilot.modes import FlightMode
 from autopilot.navigator import Navigator
+from autopilot.param_file import ParamFile
 from autopilot.param_protocol import ParamProtocol
 from autopilot.vehicle_params import CommanderParams, LandDetectorParams, NavigationParams
 from quadsitl.airframe import GRAVITY_MPS2, load_airframe
 from quadsitl.earth import earth_field_ned_gauss
 from quadsitl.geodesy import LocalTangentPlane
 from quadsitl.mavlink_udp import MavlinkUdp, parse_endpoint
-from quadsitl.paramspec import ParamStore
+from quadsitl import mission_item as mi
+from quadsitl.paramspec import ParamError, ParamStore
 from quadsitl.rotation import euler_from_quat
 
 MAV_COMP_ID_AUTOPILOT1 = 1
@@ -49,37 +55,7 @@ class ApConfig:
     api_remote: tuple[str, int] | None = None  # default 127.0.0.1:14540+i
     params: dict[str, float] | None = None
     spin_s: float = 0.0005                    # busy-poll for the next sensor message this long
-
-
-# Stream rates in Hz of simulated time, per link (PX4's "normal" GCS and "onboard" API sets).
-GCS_STREAMS = {"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0, "ATTITUDE": 20.0,
-               "GLOBAL_POSITION_INT": 5.0, "LOCAL_POSITION_NED": 5.0, "HOME_POSITION": 0.5}
-API_STREAMS = {"HEARTBEAT": 1.0, "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 5.0, "ATTITUDE": 50.0,
-               "GLOBAL_POSITION_INT": 50.0, "LOCAL_POSITION_NED": 30.0, "HOME_POSITION": 0.5}
-BUILDERS = {"HEARTBEAT": telemetry.heartbeat, "SYS_STATUS": telemetry.sys_status,
-            "EXTENDED_SYS_STATE": telemetry.extended_sys_state, "ATTITUDE": telemetry.attitude,
-            "GLOBAL_POSITION_INT": telemetry.global_position_int,
-            "LOCAL_POSITION_NED": telemetry.local_position_ned,
-            "HOME_POSITION": telemetry.home_position}
-
-
-class Stream:
-    """Periodic messages of one link, scheduled in simulated time."""
-
-    def __init__(self, link: MavlinkUdp, rates_hz: dict[str, float]):
-        self.link = link
-        self.interval_us = {name: int(round(1e6 / hz)) for name, hz in rates_hz.items()}
-        self.due_us = dict.fromkeys(rates_hz, 0)
-
-    def emit(self, snapshot: telemetry.Snapshot) -> None:
-        now = snapshot.time_us
-        for name, due in self.due_us.items():
-            if now >= due:
-                interval = self.interval_us[name]
-                self.due_us[name] = due + interval if due + interval > now else now + interval
-                msg = BUILDERS[name](snapshot)
-                if msg is not None:
-                    self.link.queue(msg)
+    storage_dir: str | None = None            # parameters and missions persist here
 
 
 class AutopilotNode:
@@ -100,6 +76,10 @@ class AutopilotNode:
         self.store.pos = c.position.params
         self.store.att, self.store.rate = c.attitude.params, c.rate.params
         self.store.mixer, self.store.cascade = c.mixer.params, c.params
+        self._defaults = self.store.values()
+        self.storage = ParamFile(cfg.storage_dir) if cfg.storage_dir else None
+        if self.storage is not None:
+            self.storage.load_into(self.store)
         for name, value in (cfg.params or {}).items():
             self.store.set(name, value)
         self.params = ParamProtocol(self.store, self._param_changed)
@@ -112,12 +92,19 @@ class AutopilotNode:
         kind, host, port = parse_endpoint(cfg.sim or f"udpin:127.0.0.1:{4560 + cfg.instance}")
         self.sim = MavlinkUdp(kind, host, port, self.sysid, MAV_COMP_ID_AUTOPILOT1)
         self.gcs = MavlinkUdp("udpin", cfg.gcs_bind, 18570 + cfg.instance, self.sysid,
-                              MAV_COMP_ID_AUTOPILOT1, default_peer=cfg.gcs_remote)
+                              MAV_COMP_ID_AUTOPILOT1, default_peer=cfg.gcs_remote,
+                              multi_peer=True, dialect=mavlink_dev)
         self.api = MavlinkUdp("udpin", cfg.gcs_bind, 14580 + cfg.instance, self.sysid,
                               MAV_COMP_ID_AUTOPILOT1,
-                              default_peer=cfg.api_remote or ("127.0.0.1", 14540 + cfg.instance))
-        self.streams = [Stream(self.gcs, GCS_STREAMS), Stream(self.api, API_STREAMS),
-                        Stream(self.sim, {"HEARTBEAT": 1.0})]
+                              default_peer=cfg.api_remote or ("127.0.0.1", 14540 + cfg.instance),
+                              multi_peer=True, dialect=mavlink_dev)
+        self.streams = [Stream(self.gcs, GCS_RATES_HZ), Stream(self.api, API_RATES_HZ),
+                        Stream(self.sim, SIM_RATES_HZ)]
+        self.commands = CommandHandler(self)
+        self.reboot_requested = False
+        self.mission_items: list[mi.MissionItem] = []
+        self._last_imu = None
+        self._last_gps_msg = None
         self.stop_requested = False
         self._spin_s = cfg.spin_s if len(os.sched_getaffinity(0)) > 1 else 0.0
 
@@ -143,6 +130,9 @@ class AutopilotNode:
         self.cycle_s: list[float] = []
         self._converged_until_us = -1
         self._next_health_us = 0
+        self._cascade_status = None
+        self._current_seq = 0
+        self.mission_protocol = None   # the mission protocol plugs in here (autopilot/mission)
 
     # ---- parameters -----------------------------------------------------------------------
     def _apply_params(self) -> None:
@@ -159,9 +149,34 @@ class AutopilotNode:
 
     def _param_changed(self, name: str) -> None:
         self._apply_params()
+        if self.storage is not None:
+            self.storage.save(self.store)  # PX4 saves every change at once
+
+    def save_params(self) -> Outcome:
+        if self.storage is None:
+            return Outcome(Result.FAILED, "No parameter storage (start with --storage-dir)")
+        self.storage.save(self.store)
+        return Outcome(Result.ACCEPTED)
+
+    def load_params(self) -> Outcome:
+        if self.storage is None:
+            return Outcome(Result.FAILED, "No parameter storage (start with --storage-dir)")
+        try:
+            self.storage.load_into(self.store)
+        except ParamError as exc:
+            return Outcome(Result.FAILED, str(exc))
+        self._apply_params()
+        return Outcome(Result.ACCEPTED)
+
+    def reset_params(self) -> Outcome:
+        for name, value in self._defaults.items():
+            self.store.set(name, value)
+        self._param_changed("")
+        return Outcome(Result.ACCEPTED)
 
     # ---- sensors --------------------------------------------------------------------------
     def _on_gps(self, m) -> None:
+        self._last_gps_msg = m
         if m.fix_type < 3:
             self._gps_ok = False
             return
@@ -203,6 +218,7 @@ class AutopilotNode:
         self.time_us = t_us
         t_s = t_us * 1e-6
         f = m.fields_updated
+        self._last_imu = m
         if f & 0x07 == 0x07:
             self._last_accel_us = t_us
         if f & 0x38 == 0x38:
@@ -267,21 +283,68 @@ class AutopilotNode:
                                            state.rates_frd_radps, dt_s)
         mode_before = self.commander.mode
         self.commander.update(landed, self.navigator.takeoff_reached(state), dt_s)
+        self._mission_progress()
         if self.commander.mode != mode_before:
             self.navigator.enter(self.commander.mode, state)
         for text in self.commander.take_events():
             self.statustext(text)
         armed = self.commander.armed
-        sp = self.navigator.update(self.commander.mode, dt_s)
+        mode = self.commander.mode
+        sp = self.navigator.update(mode, dt_s, state.pos_ned_m, landed)
         self._setpoint = sp
         st = self.cascade.update(state, sp, dt_s, landed=landed, armed=armed)
-        if armed and landed and self.commander.mode != FlightMode.TAKEOFF:
+        self._cascade_status = st
+        climbing = mode == FlightMode.TAKEOFF or (
+            mode == FlightMode.MISSION and self.navigator.mission is not None
+            and (cur := self.navigator.mission.current) is not None
+            and cur.command == mi.NAV_TAKEOFF)
+        if armed and landed and not climbing:
             # On the ground with nothing asking to climb: idle, as PX4 does, not hover thrust.
             self.motor_cmd = (IDLE_COMMAND,) * 4
             self._thrust_n = 4 * self.af.max_rotor_thrust_n * IDLE_COMMAND ** 2
         else:
             self.motor_cmd = st.motor_cmd
             self._thrust_n = st.position.thrust_sp_n if armed else 0.0
+
+    def _mission_progress(self) -> None:
+        """MISSION_ITEM_REACHED / MISSION_CURRENT and the mission's own mode changes."""
+        ex = self.navigator.mission
+        if ex is None or self.commander.mode != FlightMode.MISSION:
+            return
+        for seq in ex.take_reached():
+            for link in (self.gcs, self.api):
+                link.queue(mavlink2.MAVLink_mission_item_reached_message(seq))
+            self._send_mission_current()
+        if ex.wants_rtl:
+            ex.wants_rtl = False
+            self.commander.mode = FlightMode.RTL
+            self.statustext("Mission: returning to launch")
+        elif ex.finished and self.commander.armed:
+            if self.land_detector.landed:
+                self.commander.disarm(True, reason="mission complete, landed")
+            else:
+                self.commander.mode = FlightMode.LOITER
+            self.statustext("Mission finished")
+            self._send_mission_current()
+
+    def _send_mission_current(self) -> None:
+        ex = self.navigator.mission
+        total = len(self.mission_items)
+        seq = ex.index if ex is not None else 0
+        if total == 0:
+            state = mavlink2.MISSION_STATE_NO_MISSION
+        elif ex is not None and ex.finished:
+            state = mavlink2.MISSION_STATE_COMPLETE
+        elif self.commander.mode == FlightMode.MISSION:
+            state = mavlink2.MISSION_STATE_ACTIVE
+        elif ex is not None and ex.index > 0:
+            state = mavlink2.MISSION_STATE_PAUSED
+        else:
+            state = mavlink2.MISSION_STATE_NOT_STARTED
+        msg = mavlink2.MAVLink_mission_current_message(min(seq, max(total - 1, 0)), total, state,
+                                                       0)
+        for link in (self.gcs, self.api):
+            link.queue(msg)
 
     def _send_actuators(self, t_us: int) -> None:
         armed = self.commander.armed
@@ -310,15 +373,32 @@ class AutopilotNode:
         prearm_ok = h.prearm_failure() == ""
         status = (mavlink2.MAV_STATE_ACTIVE if self.commander.armed else mavlink2.MAV_STATE_STANDBY)
         v, a, pct = self._battery
+        g = self._last_gps_msg
+        gps = None if g is None else (g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel,
+                                      g.cog, g.satellites_visible)
+        imu = self._last_imu
+        imu_t = None if imu is None else (
+            (imu.xacc, imu.yacc, imu.zacc), (imu.xgyro, imu.ygyro, imu.zgyro),
+            (imu.xmag, imu.ymag, imu.zmag), imu.abs_pressure, imu.pressure_alt, imu.temperature)
+        sp = self._setpoint
+        cs = self._cascade_status
+        extra = {}
+        if cs is not None:
+            extra = dict(q_sp_wxyz=cs.position.q_sp_wxyz,
+                         rates_sp_frd_radps=cs.attitude.rates_sp_frd_radps,
+                         thrust_sp_frac=cs.position.thrust_sp_n / self.cascade.position.max_thrust_n)
         return telemetry.Snapshot(
             self.time_us, self.commander.armed, self.commander.mode, self.land_detector.landed,
             st.pos_ned_m, st.vel_ned_mps, roll, pitch, yaw, st.rates_frd_radps, st.q_wxyz,
-            lat, lon, alt, self.home, present, healthy, prearm_ok, v, a, pct, status)
+            lat, lon, alt, self.home, present, healthy, prearm_ok, v, a, pct, status,
+            gps=gps, pos_sp_ned_m=sp.pos_ned_m, vel_sp_ned_mps=sp.vel_ned_mps,
+            acc_sp_ned_mps2=sp.acc_ned_mps2, yaw_sp_rad=sp.yaw_rad, motor_cmd=self.motor_cmd,
+            imu=imu_t, **extra)
 
     def _emit_telemetry(self) -> None:
         snap = None
         for stream in self.streams:
-            if any(self.time_us >= due for due in stream.due_us.values()):
+            if stream.any_due(self.time_us):
                 snap = snap or self.snapshot()
                 stream.emit(snap)
         self.gcs.flush()
@@ -329,55 +409,46 @@ class AutopilotNode:
         for link in (self.gcs, self.api):
             link.queue(telemetry.statustext(text, severity))
 
-    # ---- commands --------------------------------------------------------------------------
-    def _set_home(self) -> None:
-        if self.ltp is None:
-            return
-        n, e, d = self.state.pos_ned_m
-        lat, lon, alt = self.ltp.geodetic_from_ned(n, e, d)
+    def one_off_message(self, msg_id: int):
+        """A message asked for by MAV_CMD_REQUEST_MESSAGE, or None."""
+        if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return self.autopilot_version()
+        if msg_id == mavlink2.MAVLINK_MSG_ID_PROTOCOL_VERSION:
+            from autopilot.commands import protocol_version
+            return protocol_version()
+        for name, mid in MSG_IDS.items():
+            if mid == msg_id:
+                return BUILDERS[name](self.snapshot())
+        return None
+
+    def autopilot_version(self) -> mavlink2.MAVLink_autopilot_version_message:
+        caps = (mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+        if self.mission_protocol is not None:
+            caps |= (mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+        return mavlink2.MAVLink_autopilot_version_message(
+            caps, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+            0x5153000000000000 | self.sysid, [0] * 18)
+
+    # ---- home, modes -----------------------------------------------------------------------
+    def set_home(self, lat: float, lon: float, alt: float) -> None:
+        n, e, d = self.ltp.ned_from_geodetic(lat, lon, alt)
         self.home = (lat, lon, alt, n, e, d)
+        self.navigator.home_ned_m = (n, e, d)
         for link in (self.gcs, self.api):
             link.queue(telemetry.home_position(self.snapshot()))
 
-    def _command(self, link: MavlinkUdp, m) -> None:
-        cmd = m.command
-        p = [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7]
-        landed = self.land_detector.landed
-        if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = p[1] == 21196.0
-            if p[0] == 1.0:
-                out = self.commander.arm(landed, force)
-                if out.result == Result.ACCEPTED:
-                    self._set_home()
-            elif p[0] == 0.0:
-                out = self.commander.disarm(landed, force)
-            else:
-                out = Outcome(Result.DENIED, "param1 must be 0 or 1")
-        elif cmd == mavlink2.MAV_CMD_NAV_TAKEOFF:
-            out = self._takeoff(p[6])
-        elif cmd == mavlink2.MAV_CMD_NAV_LAND:
-            out = self.commander.land()
-            if out.result == Result.ACCEPTED:
-                self.navigator.enter(FlightMode.LAND, self.state)
-        elif cmd == mavlink2.MAV_CMD_DO_SET_MODE:
-            mode = FlightMode.from_main_sub(int(p[1]), int(p[2]))
-            before = self.commander.mode
-            out = self.commander.set_mode(mode)
-            if out.result == Result.ACCEPTED and mode != before:
-                if mode == FlightMode.TAKEOFF:
-                    out = self._takeoff(float("nan"))
-                else:
-                    self.navigator.enter(mode, self.state)
-        else:
-            out = Outcome(Result.UNSUPPORTED)
-        for text in self.commander.take_events():
-            self.statustext(text)
-        if out.result != Result.ACCEPTED and out.reason:
-            self.statustext(out.reason, mavlink2.MAV_SEVERITY_WARNING)
-        link.queue(telemetry.command_ack(cmd, int(out.result), m.get_srcSystem(),
-                                         m.get_srcComponent()))
+    def set_home_here(self) -> bool:
+        if self.ltp is None:
+            return False
+        self.set_home(*self.ltp.geodetic_from_ned(*self.state.pos_ned_m))
+        return True
 
-    def _takeoff(self, alt_amsl_m: float) -> Outcome:
+    def takeoff(self, alt_amsl_m: float) -> Outcome:
         if self.home is None:
             return Outcome(Result.TEMPORARILY_REJECTED, "Takeoff denied: no home position")
         if math.isfinite(alt_amsl_m):
@@ -389,14 +460,41 @@ class AutopilotNode:
             self.navigator.enter(FlightMode.TAKEOFF, self.state, takeoff_target_z_m=target_z)
         return out
 
+    def switch_mode(self, mode: FlightMode, first_item: int | None = None) -> Outcome:
+        if mode == FlightMode.MISSION:
+            if not self.mission_items:
+                return Outcome(Result.DENIED, "Mission denied: no mission uploaded")
+            if self.ltp is None or self.home is None:
+                return Outcome(Result.TEMPORARILY_REJECTED, "Mission denied: no home position")
+        if mode == FlightMode.RTL and self.home is None:
+            return Outcome(Result.TEMPORARILY_REJECTED, "RTL denied: no home position")
+        before = self.commander.mode
+        out = self.commander.set_mode(mode)
+        if out.result == Result.ACCEPTED and (mode != before or first_item is not None):
+            if mode == FlightMode.MISSION:
+                ex = self.navigator.mission
+                resume = ex.index if (ex is not None and ex.items == self.mission_items
+                                      and not ex.finished) else self._current_seq
+                ex = MissionExecutor(self.mission_items, self.store.nav, self._item_ned)
+                self.navigator.enter(mode, self.state, mission=ex,
+                                     mission_index=first_item if first_item is not None
+                                     else resume)
+                self._send_mission_current()
+            else:
+                self.navigator.enter(mode, self.state)
+        return out
+
+    def _item_ned(self, item: mi.MissionItem) -> tuple[float, float, float]:
+        alt = item.z + (self.home[2] if item.frame in mi.RELATIVE_ALT_FRAMES else 0.0)
+        return self.ltp.ned_from_geodetic(item.x * 1e-7, item.y * 1e-7, alt)
+
+    # ---- links -----------------------------------------------------------------------------
     def _handle_gcs(self, link: MavlinkUdp) -> None:
         for m in link.receive():
             t = m.get_type()
             if t in ("COMMAND_LONG", "COMMAND_INT"):
                 if m.target_system in (0, self.sysid) and m.target_component in (0, 1):
-                    if t == "COMMAND_INT":
-                        m.param5, m.param6, m.param7 = m.x, m.y, m.z
-                    self._command(link, m)
+                    self.commands.handle(link, m)
             elif t.startswith("PARAM_"):
                 if getattr(m, "target_system", self.sysid) in (0, self.sysid):
                     replies, warnings = self.params.handle(m)
@@ -404,6 +502,15 @@ class AutopilotNode:
                         link.queue(r)
                     for w in warnings:
                         link.queue(telemetry.statustext(w, mavlink2.MAV_SEVERITY_WARNING))
+            elif t.startswith("MISSION_") and self.mission_protocol is not None:
+                self._handle_mission(link, m)
+            elif t == "TIMESYNC" and m.tc1 == 0:
+                link.queue(mavlink2.MAVLink_timesync_message(self.time_us * 1000, m.ts1,
+                                                             m.get_srcSystem(),
+                                                             m.get_srcComponent()))
+            elif t == "PING" and m.target_system == 0:
+                link.queue(mavlink2.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
+                                                         m.get_srcComponent()))
             else:
                 link.counters.ignored_messages += 1
         link.flush()

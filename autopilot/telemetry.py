@@ -52,6 +52,20 @@ class Snapshot:
     battery_a: float
     battery_pct: int
     system_status: int
+    gps: tuple | None = None          # (fix_type, lat_e7, lon_e7, alt_mm, eph, epv, vel_cms, cog_cdeg, sats)
+    pos_sp_ned_m: tuple = (float("nan"),) * 3
+    vel_sp_ned_mps: tuple = (float("nan"),) * 3
+    acc_sp_ned_mps2: tuple = (float("nan"),) * 3
+    yaw_sp_rad: float = float("nan")
+    q_sp_wxyz: tuple = (1.0, 0.0, 0.0, 0.0)
+    rates_sp_frd_radps: tuple = (0.0, 0.0, 0.0)
+    thrust_sp_frac: float = 0.0
+    motor_cmd: tuple = (0.0, 0.0, 0.0, 0.0)
+    imu: tuple | None = None          # (accel_frd, gyro_frd, mag_frd, abs_pressure_hpa, pressure_alt_m, temp_c)
+    ekf_flags: int = 0
+    ekf_ratios: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)  # vel, pos_h, pos_v, mag, hagl
+    pos_std_h_m: float = 0.0
+    pos_std_v_m: float = 0.0
 
     @property
     def time_boot_ms(self) -> int:
@@ -123,6 +137,79 @@ def home_position(s: Snapshot) -> mavlink2.MAVLink_home_position_message | None:
     return mavlink2.MAVLink_home_position_message(
         int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), n, e, d,
         [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, s.time_us)
+
+
+def attitude_quaternion(s: Snapshot) -> mavlink2.MAVLink_attitude_quaternion_message:
+    r = s.rates_frd_radps
+    q = [float(v) for v in s.q_wxyz]
+    return mavlink2.MAVLink_attitude_quaternion_message(s.time_boot_ms, q[0], q[1], q[2], q[3],
+                                                        r[0], r[1], r[2], [0.0, 0.0, 0.0, 0.0])
+
+
+def gps_raw_int(s: Snapshot) -> mavlink2.MAVLink_gps_raw_int_message | None:
+    if s.gps is None:
+        return mavlink2.MAVLink_gps_raw_int_message(s.time_us, 0, 0, 0, 0, 65535, 65535, 65535,
+                                                    65535, 0)
+    fix, lat, lon, alt, eph, epv, vel, cog, sats = s.gps
+    return mavlink2.MAVLink_gps_raw_int_message(s.time_us, fix, lat, lon, alt, eph, epv, vel,
+                                                cog, sats)
+
+
+def vfr_hud(s: Snapshot) -> mavlink2.MAVLink_vfr_hud_message:
+    v = s.vel_ned_mps
+    ground = math.hypot(v[0], v[1])
+    heading = int(round(math.degrees(s.yaw_rad))) % 360
+    return mavlink2.MAVLink_vfr_hud_message(ground, ground, heading,
+                                            int(round(100 * s.thrust_sp_frac)), s.alt_amsl_m, -v[2])
+
+
+def altitude(s: Snapshot) -> mavlink2.MAVLink_altitude_message:
+    home_alt = s.home[2] if s.home else s.alt_amsl_m
+    local = -s.pos_ned_m[2]
+    return mavlink2.MAVLink_altitude_message(s.time_us, s.alt_amsl_m, s.alt_amsl_m, local,
+                                             s.alt_amsl_m - home_alt, float("nan"), float("nan"))
+
+
+def battery_status(s: Snapshot) -> mavlink2.MAVLink_battery_status_message:
+    cells = 4
+    cell_mv = _u16(s.battery_v / cells * 1000) if s.battery_v > 0 else 65535
+    return mavlink2.MAVLink_battery_status_message(
+        0, mavlink2.MAV_BATTERY_FUNCTION_ALL, mavlink2.MAV_BATTERY_TYPE_LIPO, 32767,
+        [cell_mv] * cells + [65535] * 6, _i16(s.battery_a * 100), -1, -1, s.battery_pct)
+
+
+def estimator_status(s: Snapshot) -> mavlink2.MAVLink_estimator_status_message:
+    vel, pos_h, pos_v, mag, hagl = s.ekf_ratios
+    return mavlink2.MAVLink_estimator_status_message(
+        s.time_us, s.ekf_flags, vel, pos_h, pos_v, mag, hagl, 0.0, s.pos_std_h_m, s.pos_std_v_m)
+
+
+def position_target_local_ned(s: Snapshot) -> mavlink2.MAVLink_position_target_local_ned_message:
+    p, v, a = s.pos_sp_ned_m, s.vel_sp_ned_mps, s.acc_sp_ned_mps2
+    return mavlink2.MAVLink_position_target_local_ned_message(
+        s.time_boot_ms, mavlink2.MAV_FRAME_LOCAL_NED, 0, p[0], p[1], p[2], v[0], v[1], v[2],
+        a[0], a[1], a[2], s.yaw_sp_rad, float("nan"))
+
+
+def attitude_target(s: Snapshot) -> mavlink2.MAVLink_attitude_target_message:
+    r = s.rates_sp_frd_radps
+    return mavlink2.MAVLink_attitude_target_message(
+        s.time_boot_ms, 0, [float(c) for c in s.q_sp_wxyz], r[0], r[1], r[2], s.thrust_sp_frac)
+
+
+def servo_output_raw(s: Snapshot) -> mavlink2.MAVLink_servo_output_raw_message:
+    # PX4 reports PWM microseconds: 1000 µs disarmed/zero … 2000 µs full.
+    pwm = [int(round(1000 + 1000 * c)) if s.armed else 1000 for c in s.motor_cmd]
+    return mavlink2.MAVLink_servo_output_raw_message(s.time_us & 0xFFFFFFFF, 0, *pwm,
+                                                     *([0] * 4))
+
+
+def highres_imu(s: Snapshot) -> mavlink2.MAVLink_highres_imu_message | None:
+    if s.imu is None:
+        return None
+    acc, gyro, mag, press_hpa, press_alt, temp = s.imu
+    return mavlink2.MAVLink_highres_imu_message(
+        s.time_us, *acc, *gyro, *mag, press_hpa, 0.0, press_alt, temp, 0x1BFF, 0)
 
 
 def statustext(text: str, severity: int) -> mavlink2.MAVLink_statustext_message:

@@ -15,6 +15,22 @@ class NavigationParams:
                                   "descent rate in the last phase of landing")
     takeoff_acceptance_m: float = param("QS_TKO_ACC_RAD", 0.3, 0.05, 2.0, "m",
                                         "takeoff is done within this height of its target")
+    cruise_speed_mps: float = param("MPC_XY_CRUISE", 5.0, 0.5, 20.0, "m/s",
+                                    "horizontal speed in missions, return and reposition")
+    auto_up_mps: float = param("MPC_Z_V_AUTO_UP", 3.0, 0.5, 8.0, "m/s",
+                               "climb rate in automatic modes")
+    auto_down_mps: float = param("MPC_Z_V_AUTO_DN", 1.5, 0.5, 4.0, "m/s",
+                                 "descent rate in automatic modes")
+    acc_hor_mps2: float = param("MPC_ACC_HOR", 3.0, 0.5, 15.0, "m/s²",
+                                "horizontal acceleration and braking of automatic setpoints")
+    acceptance_radius_m: float = param("NAV_ACC_RAD", 2.0, 0.05, 200.0, "m",
+                                       "a waypoint is reached within this horizontal distance")
+    alt_acceptance_m: float = param("NAV_MC_ALT_RAD", 0.8, 0.05, 10.0, "m",
+                                    "a waypoint is reached within this height of it")
+    rtl_return_alt_m: float = param("RTL_RETURN_ALT", 60.0, 0.0, 150.0, "m",
+                                    "return-to-launch climbs to at least this height above home")
+    rtl_descend_alt_m: float = param("RTL_DESCEND_ALT", 30.0, 2.0, 100.0, "m",
+                                     "return-to-launch descends to this height before landing")
 
 
 @dataclass(frozen=True)

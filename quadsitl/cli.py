@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
@@ -45,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
     run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                      help="autopilot parameter at start (repeatable)")
+    run.add_argument("--storage-dir", default=".quadsitl", metavar="DIR",
+                     help="parameters and missions persist in DIR/instance-I (default .quadsitl)")
     return p
 
 
@@ -55,7 +58,8 @@ def vehicle_commands(args, i: int) -> tuple[list[str], list[str]]:
         sim += ["--home", args.home]
     if args.wind:
         sim += ["--wind", args.wind]
-    ap = [sys.executable, "-m", "autopilot", "--instance", str(i), "--airframe", args.airframe]
+    ap = [sys.executable, "-m", "autopilot", "--instance", str(i), "--airframe", args.airframe,
+          "--storage-dir", os.path.join(args.storage_dir, f"instance-{i}")]
     for p in args.param:
         ap += ["--param", p]
     return sim, ap

@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 import socket
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -33,10 +34,15 @@ class MavlinkUdp:
     In ``udpout`` mode the peer address is fixed and we speak first; in ``udpin`` mode we bind
     and answer whoever sent to us last (as PX4's and jMAVSim's UDP links do), starting with
     ``default_peer`` if one is given (PX4 sends its GCS link to 14550 before anyone speaks).
+    With ``multi_peer`` every sender heard within PEER_TIMEOUT_S of wall time (a link timer)
+    gets what the link sends, so several ground stations can share one port.
     """
 
+    PEER_TIMEOUT_S = 10.0
+
     def __init__(self, kind: str, host: str, port: int, system_id: int, component_id: int,
-                 default_peer: tuple[str, int] | None = None):
+                 default_peer: tuple[str, int] | None = None, multi_peer: bool = False,
+                 dialect=mavlink2):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._answer_sender = kind == "udpin"
@@ -47,16 +53,28 @@ class MavlinkUdp:
             self.sock.bind(("127.0.0.1" if host.startswith("127.") else "", 0))
             self.peer = (host, port)
         self.sock.setblocking(False)
-        self.mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._dialect = dialect
+        self.mav = dialect.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._parser = self._new_parser()
+        self._default_peer = default_peer
+        self._multi = multi_peer
+        self.peers: dict[tuple[str, int], float] = {}
         self.counters = LinkCounters()
         self._pending = bytearray()
 
-    @staticmethod
-    def _new_parser():
-        parser = mavlink2.MAVLink(None)
+    def _new_parser(self):
+        parser = self._dialect.MAVLink(None)
         parser.robust_parsing = True
         return parser
+
+    def _destinations(self) -> list[tuple[str, int]]:
+        if not self._multi:
+            return [self.peer] if self.peer is not None else []
+        now = time.monotonic()
+        alive = [a for a, seen in self.peers.items() if now - seen < self.PEER_TIMEOUT_S]
+        if alive:
+            return alive
+        return [self._default_peer] if self._default_peer is not None else []
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -73,14 +91,13 @@ class MavlinkUdp:
         if not self._pending:
             return
         data, self._pending = bytes(self._pending), bytearray()
-        if self.peer is None:
-            return
-        try:
-            self.sock.sendto(data, self.peer)
-            self.counters.datagrams_out += 1
-        except OSError:
-            # A peer that is not (yet) listening must not stop the simulation.
-            pass
+        for dest in self._destinations():
+            try:
+                self.sock.sendto(data, dest)
+                self.counters.datagrams_out += 1
+            except OSError:
+                # A peer that is not (yet) listening must not stop the simulation.
+                pass
 
     def receive(self, max_datagrams: int = 1_000_000) -> list:
         """Messages of up to ``max_datagrams`` datagrams waiting on the socket (non-blocking)."""
@@ -95,6 +112,8 @@ class MavlinkUdp:
             self.counters.datagrams_in += 1
             if self._answer_sender:
                 self.peer = addr
+                if self._multi:
+                    self.peers[addr] = time.monotonic()
             parser = self._parser
             try:
                 msgs = parser.parse_buffer(data) or []

@@ -43,8 +43,8 @@ class LockstepPair:
         ap = self.ap
         ap.store.set("MIS_TAKEOFF_ALT", altitude_m)
         assert ap.commander.arm(ap.land_detector.landed).result == 0
-        ap._set_home()
-        assert ap._takeoff(float("nan")).result == 0
+        ap.set_home_here()
+        assert ap.takeoff(float("nan")).result == 0
 
     # ---- truth in the autopilot's frames -----------------------------------------------
     def truth_in_autopilot_frame(self) -> np.ndarray:

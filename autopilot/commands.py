@@ -1,0 +1,230 @@
+"""The MAVLink command protocol on the vehicle side (COMMAND_LONG and COMMAND_INT).
+
+Every command gets one COMMAND_ACK addressed to its sender. A retransmission (confirmation
+> 0) of a command this sender just had executed is answered with the same result and not
+executed again, as the protocol asks. Results follow the spec: TEMPORARILY_REJECTED for "not
+now", DENIED for "not in this state/with these parameters", UNSUPPORTED for unknown commands.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot import telemetry
+from autopilot.commander import Outcome, Result
+from autopilot.modes import FlightMode
+
+if TYPE_CHECKING:
+    from autopilot.node import AutopilotNode
+
+DUPLICATE_WINDOW_S = 3.0  # wall time: a link timer, like the sender's retry timer
+FORCE_MAGIC = 21196.0     # ARM_DISARM param2 that forces (PX4, ArduPilot)
+PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # reported as PX4 v1.15.0 release
+
+
+class CommandHandler:
+    def __init__(self, node: "AutopilotNode"):
+        self.node = node
+        self._recent: dict[tuple, tuple[float, tuple, int]] = {}
+        self._table = {
+            mavlink2.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            mavlink2.MAV_CMD_NAV_TAKEOFF: self._nav_takeoff,
+            mavlink2.MAV_CMD_NAV_LAND: self._nav_land,
+            mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda m, p, link: self._mode(FlightMode.RTL),
+            mavlink2.MAV_CMD_DO_SET_MODE: self._do_set_mode,
+            mavlink2.MAV_CMD_MISSION_START: self._mission_start,
+            mavlink2.MAV_CMD_DO_REPOSITION: self._do_reposition,
+            mavlink2.MAV_CMD_DO_CHANGE_SPEED: self._do_change_speed,
+            mavlink2.MAV_CMD_DO_SET_HOME: self._do_set_home,
+            mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
+            mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_message_interval,
+            mavlink2.MAV_CMD_REQUEST_MESSAGE: self._request_message,
+            mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
+            mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._request_protocol_version,
+            mavlink2.MAV_CMD_PREFLIGHT_STORAGE: self._preflight_storage,
+            mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
+        }
+
+    # ---- entry ---------------------------------------------------------------------------
+    def handle(self, link, m) -> None:
+        n = self.node
+        if m.get_type() == "COMMAND_INT":
+            # COMMAND_INT carries x/y as degrees × 1e7 in global frames.
+            p = [m.param1, m.param2, m.param3, m.param4, m.x * 1e-7, m.y * 1e-7, m.z]
+            frame = m.frame
+            confirmation = 0
+        else:
+            p = [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7]
+            frame = mavlink2.MAV_FRAME_GLOBAL
+            confirmation = m.confirmation
+        key = (m.get_srcSystem(), m.get_srcComponent(), m.command)
+        now = time.monotonic()
+        cached = self._recent.get(key)
+        if confirmation > 0 and cached and now - cached[0] < DUPLICATE_WINDOW_S \
+                and cached[1] == tuple(p):
+            self._ack(link, m, cached[2])
+            return
+        fn = self._table.get(m.command)
+        if fn is None:
+            out = Outcome(Result.UNSUPPORTED)
+        else:
+            try:
+                out = fn(m, p, link) if m.command != mavlink2.MAV_CMD_DO_REPOSITION \
+                    else fn(m, p, link, frame)
+            except (ValueError, OverflowError) as exc:
+                out = Outcome(Result.DENIED, f"Command {m.command} rejected: {exc}")
+        self._recent[key] = (now, tuple(p), int(out.result))
+        for text in n.commander.take_events():
+            n.statustext(text)
+        if out.result != Result.ACCEPTED and out.reason:
+            n.statustext(out.reason, mavlink2.MAV_SEVERITY_WARNING)
+        self._ack(link, m, int(out.result))
+        for msg in out.follow_up:
+            link.queue(msg)
+
+    def _ack(self, link, m, result: int) -> None:
+        link.queue(telemetry.command_ack(m.command, result, m.get_srcSystem(),
+                                         m.get_srcComponent()))
+
+    # ---- flight --------------------------------------------------------------------------
+    def _arm_disarm(self, m, p, link) -> Outcome:
+        n = self.node
+        landed = n.land_detector.landed
+        force = p[1] == FORCE_MAGIC
+        if p[0] == 1.0:
+            out = n.commander.arm(landed, force)
+            if out.result == Result.ACCEPTED:
+                n.set_home_here()
+            return out
+        if p[0] == 0.0:
+            return n.commander.disarm(landed, force)
+        return Outcome(Result.DENIED, "Arming: param1 must be 0 or 1")
+
+    def _nav_takeoff(self, m, p, link) -> Outcome:
+        return self.node.takeoff(p[6])
+
+    def _nav_land(self, m, p, link) -> Outcome:
+        return self._mode(FlightMode.LAND)
+
+    def _mode(self, mode: FlightMode) -> Outcome:
+        return self.node.switch_mode(mode)
+
+    def _do_set_mode(self, m, p, link) -> Outcome:
+        if not int(p[0]) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return Outcome(Result.DENIED, "Only PX4 custom modes are supported")
+        mode = FlightMode.from_main_sub(int(p[1]), int(p[2]))
+        if mode is None:
+            return Outcome(Result.DENIED, f"Unknown mode {int(p[1])}/{int(p[2])}")
+        if mode == FlightMode.TAKEOFF:
+            return self.node.takeoff(float("nan"))
+        return self._mode(mode)
+
+    def _mission_start(self, m, p, link) -> Outcome:
+        return self.node.switch_mode(FlightMode.MISSION, first_item=int(p[0]))
+
+    def _do_reposition(self, m, p, link, frame) -> Outcome:
+        n = self.node
+        if not n.commander.armed or n.land_detector.landed:
+            return Outcome(Result.TEMPORARILY_REJECTED, "Reposition denied: not flying")
+        if n.ltp is None or n.home is None:
+            return Outcome(Result.TEMPORARILY_REJECTED, "Reposition denied: no position")
+        lat, lon, alt = p[4], p[5], p[6]
+        here = n.state.pos_ned_m
+        if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0 and lon == 0):
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+                return Outcome(Result.DENIED, "Reposition: latitude/longitude out of range")
+            north, east, _ = n.ltp.ned_from_geodetic(lat, lon, n.home[2])
+        else:
+            north, east = here[0], here[1]
+        if math.isfinite(alt):
+            if frame in (mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                         mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+                alt += n.home[2]
+            down = n.ltp.ned_from_geodetic(n.ltp.home_lat_deg, n.ltp.home_lon_deg, alt)[2]
+        else:
+            down = here[2]
+        out = n.switch_mode(FlightMode.LOITER)
+        if out.result == Result.ACCEPTED:
+            n.navigator.reposition((north, east, down), n.state, p[0])
+        return out
+
+    def _do_change_speed(self, m, p, link) -> Outcome:
+        speed = p[1]
+        if not math.isfinite(speed) or speed == 0 or speed < -2:
+            return Outcome(Result.DENIED, "Change speed: bad speed")
+        n = self.node
+        value = n.store.nav.cruise_speed_mps if speed < 0 else speed
+        if n.navigator.mission is not None:
+            n.navigator.mission.cruise_mps = value
+        return Outcome(Result.ACCEPTED)
+
+    def _do_set_home(self, m, p, link) -> Outcome:
+        n = self.node
+        if p[0] == 1.0:
+            return Outcome(Result.ACCEPTED) if n.set_home_here() else \
+                Outcome(Result.TEMPORARILY_REJECTED, "Set home: no position yet")
+        lat, lon, alt = p[4], p[5], p[6]
+        if not all(math.isfinite(v) for v in (lat, lon, alt)) or not (
+                -90 <= lat <= 90 and -180 <= lon <= 180):
+            return Outcome(Result.DENIED, "Set home: bad position")
+        if n.ltp is None:
+            return Outcome(Result.TEMPORARILY_REJECTED, "Set home: no position yet")
+        n.set_home(lat, lon, alt)
+        return Outcome(Result.ACCEPTED)
+
+    # ---- messages ------------------------------------------------------------------------
+    def _stream_of(self, link):
+        return next(s for s in self.node.streams if s.link is link)
+
+    def _set_message_interval(self, m, p, link) -> Outcome:
+        result = self._stream_of(link).set_interval(p[0], p[1])
+        return Outcome(Result(result), "" if result == 0 else f"Message {int(p[0])} not streamed")
+
+    def _get_message_interval(self, m, p, link) -> Outcome:
+        interval = self._stream_of(link).get_interval_us(p[0])
+        return Outcome(Result.ACCEPTED, follow_up=(
+            mavlink2.MAVLink_message_interval_message(int(p[0]), interval),))
+
+    def _request_message(self, m, p, link) -> Outcome:
+        msg = self.node.one_off_message(int(p[0]))
+        if msg is None:
+            return Outcome(Result.UNSUPPORTED, f"Message {int(p[0])} not available")
+        return Outcome(Result.ACCEPTED, follow_up=(msg,))
+
+    def _request_capabilities(self, m, p, link) -> Outcome:
+        return Outcome(Result.ACCEPTED, follow_up=(self.node.autopilot_version(),))
+
+    def _request_protocol_version(self, m, p, link) -> Outcome:
+        return Outcome(Result.ACCEPTED, follow_up=(protocol_version(),))
+
+    # ---- storage -------------------------------------------------------------------------
+    def _preflight_storage(self, m, p, link) -> Outcome:
+        n = self.node
+        if n.commander.armed:
+            return Outcome(Result.TEMPORARILY_REJECTED, "Storage denied: armed")
+        action = int(p[0])
+        if action == 0:
+            return n.load_params()
+        if action == 1:
+            return n.save_params()
+        if action == 2:
+            return n.reset_params()
+        return Outcome(Result.DENIED, "Storage: param1 must be 0, 1 or 2")
+
+    def _reboot(self, m, p, link) -> Outcome:
+        n = self.node
+        if int(p[0]) == 0:
+            return Outcome(Result.ACCEPTED)  # "do nothing for the autopilot"
+        if n.commander.armed:
+            return Outcome(Result.TEMPORARILY_REJECTED, "Reboot denied: armed")
+        if int(p[0]) in (1, 3):
+            n.reboot_requested = True
+            return Outcome(Result.ACCEPTED)
+        return Outcome(Result.UNSUPPORTED, "Shutdown is not supported in simulation")
+
+
+def protocol_version() -> mavlink2.MAVLink_protocol_version_message:
+    return mavlink2.MAVLink_protocol_version_message(200, 100, 200, [0] * 8, [0] * 8)

@@ -1,0 +1,30 @@
+"""Line segments: cruise speed, braking profile, arrival without overshoot."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.trajectory import LineSegment
+
+
+def test_setpoint_cruises_then_brakes_and_stops_exactly_at_the_end():
+    seg = LineSegment((0, 0, -5), (30, 40, -5), speed_mps=5.0, brake_mps2=1.0)
+    assert seg.length_m == 50.0
+    speeds, positions = [], []
+    while not seg.done:
+        pos, vel = seg.step(0.01)
+        speeds.append(math.hypot(vel[0], vel[1]))
+        positions.append(pos)
+    assert max(speeds) == pytest.approx(5.0)
+    assert positions[-1] == (30.0, 40.0, -5.0) and speeds[-1] == 0.0
+    # Direction 3-4-5 throughout, never past the end.
+    assert all(abs(p[0] * 4 - p[1] * 3) < 1e-9 and p[0] <= 30.0 for p in positions)
+    # 5 m/s cruise, braking from 12.5 m out at 1 m/s²: 7.5 s + 5 s ≈ 12.5 s.
+    assert len(positions) * 0.01 == pytest.approx(12.5, abs=0.3)
+
+
+def test_zero_length_segment_is_done_at_once():
+    seg = LineSegment((1, 2, 3), (1, 2, 3), 5.0, 1.0)
+    assert seg.done
+    assert seg.step(0.01) == ((1.0, 2.0, 3.0), (0.0, 0.0, 0.0))
