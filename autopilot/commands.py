@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot import telemetry
 from autopilot.commander import Outcome, Result
 from autopilot.modes import FlightMode
+from autopilot.streams import MSG_IDS
 
 if TYPE_CHECKING:
     from autopilot.node import AutopilotNode
@@ -43,7 +44,6 @@ class CommandHandler:
             mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_message_interval,
             mavlink2.MAV_CMD_REQUEST_MESSAGE: self._request_message,
             mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._request_capabilities,
-            mavlink2.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._request_protocol_version,
             mavlink2.MAV_CMD_PREFLIGHT_STORAGE: self._preflight_storage,
             mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: self._reboot,
         }
@@ -189,16 +189,16 @@ class CommandHandler:
             mavlink2.MAVLink_message_interval_message(int(p[0]), interval),))
 
     def _request_message(self, m, p, link) -> Outcome:
-        msg = self.node.one_off_message(int(p[0]))
+        msg_id = int(p[0])
+        msg = self.node.one_off_message(msg_id)
         if msg is None:
-            return Outcome(Result.UNSUPPORTED, f"Message {int(p[0])} not available")
+            if msg_id in MSG_IDS.values():
+                return Outcome(Result.TEMPORARILY_REJECTED, f"Message {msg_id} not available yet")
+            return Outcome(Result.UNSUPPORTED, f"Message {msg_id} not supported")
         return Outcome(Result.ACCEPTED, follow_up=(msg,))
 
     def _request_capabilities(self, m, p, link) -> Outcome:
         return Outcome(Result.ACCEPTED, follow_up=(self.node.autopilot_version(),))
-
-    def _request_protocol_version(self, m, p, link) -> Outcome:
-        return Outcome(Result.ACCEPTED, follow_up=(protocol_version(),))
 
     # ---- storage -------------------------------------------------------------------------
     def _preflight_storage(self, m, p, link) -> Outcome:
@@ -224,7 +224,3 @@ class CommandHandler:
             n.reboot_requested = True
             return Outcome(Result.ACCEPTED)
         return Outcome(Result.UNSUPPORTED, "Shutdown is not supported in simulation")
-
-
-def protocol_version() -> mavlink2.MAVLink_protocol_version_message:
-    return mavlink2.MAVLink_protocol_version_message(200, 100, 200, [0] * 8, [0] * 8)

@@ -11,6 +11,7 @@ import gc
 import math
 import os
 import select
+import sys
 import time
 from dataclasses import dataclass
 
@@ -413,9 +414,6 @@ class AutopilotNode:
         """A message asked for by MAV_CMD_REQUEST_MESSAGE, or None."""
         if msg_id == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self.autopilot_version()
-        if msg_id == mavlink2.MAVLINK_MSG_ID_PROTOCOL_VERSION:
-            from autopilot.commands import protocol_version
-            return protocol_version()
         for name, mid in MSG_IDS.items():
             if mid == msg_id:
                 return BUILDERS[name](self.snapshot())
@@ -491,29 +489,37 @@ class AutopilotNode:
     # ---- links -----------------------------------------------------------------------------
     def _handle_gcs(self, link: MavlinkUdp) -> None:
         for m in link.receive():
-            t = m.get_type()
-            if t in ("COMMAND_LONG", "COMMAND_INT"):
-                if m.target_system in (0, self.sysid) and m.target_component in (0, 1):
-                    self.commands.handle(link, m)
-            elif t.startswith("PARAM_"):
-                if getattr(m, "target_system", self.sysid) in (0, self.sysid):
-                    replies, warnings = self.params.handle(m)
-                    for r in replies:
-                        link.queue(r)
-                    for w in warnings:
-                        link.queue(telemetry.statustext(w, mavlink2.MAV_SEVERITY_WARNING))
-            elif t.startswith("MISSION_") and self.mission_protocol is not None:
-                self._handle_mission(link, m)
-            elif t == "TIMESYNC" and m.tc1 == 0:
-                link.queue(mavlink2.MAVLink_timesync_message(self.time_us * 1000, m.ts1,
-                                                             m.get_srcSystem(),
-                                                             m.get_srcComponent()))
-            elif t == "PING" and m.target_system == 0:
-                link.queue(mavlink2.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
-                                                         m.get_srcComponent()))
-            else:
-                link.counters.ignored_messages += 1
+            try:
+                self._handle_gcs_message(link, m)
+            except Exception as exc:  # noqa: BLE001 — one bad message must not down the vehicle
+                link.counters.bad_datagrams += 1
+                print(f"autopilot: error handling {m.get_type()}: {exc!r}", file=sys.stderr,
+                      flush=True)
+                link.queue(telemetry.statustext(f"Internal error on {m.get_type()}",
+                                                mavlink2.MAV_SEVERITY_ERROR))
         link.flush()
+
+    def _handle_gcs_message(self, link: MavlinkUdp, m) -> None:
+        t = m.get_type()
+        if t in ("COMMAND_LONG", "COMMAND_INT"):
+            if m.target_system in (0, self.sysid) and m.target_component in (0, 1):
+                self.commands.handle(link, m)
+        elif t.startswith("PARAM_"):
+            if getattr(m, "target_system", self.sysid) in (0, self.sysid):
+                replies, warnings = self.params.handle(m)
+                for r in replies:
+                    link.queue(r)
+                for w in warnings:
+                    link.queue(telemetry.statustext(w, mavlink2.MAV_SEVERITY_WARNING))
+        elif t.startswith("MISSION_") and self.mission_protocol is not None:
+            self._handle_mission(link, m)
+        elif t == "TIMESYNC" and m.tc1 == 0:
+            link.queue(mavlink2.MAVLink_timesync_message(self.time_us * 1000, m.ts1))
+        elif t == "PING" and m.target_system == 0:
+            link.queue(mavlink2.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
+                                                     m.get_srcComponent()))
+        else:
+            link.counters.ignored_messages += 1
 
     def _handle_sim(self, msgs) -> None:
         for m in msgs:

@@ -74,6 +74,9 @@ class JsonReader:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             allowed = "a number or null" if null_is_nan else "a number"
             raise self.error(where, f"expected {allowed}, got {_kind(value)}")
+        if not math.isfinite(float(value)):
+            # Only an overflowing literal such as 1e999 gets here: JSON has no infinity.
+            raise self.error(where, f"number {value!r} is out of range")
         return float(value)
 
     def integer(self, value, where: str) -> int:

@@ -98,13 +98,20 @@ def is_positional(command: int) -> bool:
     return COMMANDS[command][2]
 
 
-def degrees_to_e7(value_deg: float, limit_deg: float, what: str, where: str) -> int:
-    """Degrees as MISSION_ITEM_INT carries them, after checking they are a real coordinate."""
+def coordinate_e7(value_deg: float, limit_deg: float, what: str) -> int:
+    """Degrees as MISSION_ITEM_INT carries them; ValueError unless a real coordinate."""
     if not math.isfinite(value_deg):
-        raise MissionFileError(f"{where}: {what} must be a finite number, got {value_deg!r}")
+        raise ValueError(f"{what} must be a finite number, got {value_deg!r}")
     if not -limit_deg <= value_deg <= limit_deg:
-        raise MissionFileError(f"{where}: {what} {value_deg!r} deg is outside ±{limit_deg:g}")
+        raise ValueError(f"{what} {value_deg!r} deg is outside ±{limit_deg:g}")
     return int(round(value_deg * 1e7))
+
+
+def degrees_to_e7(value_deg: float, limit_deg: float, what: str, where: str) -> int:
+    try:
+        return coordinate_e7(value_deg, limit_deg, what)
+    except ValueError as exc:
+        raise MissionFileError(f"{where}: {exc}") from None
 
 
 def e7_to_degrees(value_e7: int) -> float:
@@ -123,6 +130,10 @@ class HomePosition:
         degrees_to_e7(self.lon_deg, 180.0, "home longitude", where)
         if not math.isfinite(self.alt_amsl_m):
             raise MissionFileError(f"{where}: home altitude must be a finite number")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def check_item(item: MissionItem, mission_type: int, where: str) -> None:
@@ -148,13 +159,13 @@ def check_item(item: MissionItem, mission_type: int, where: str) -> None:
     for i in range(1, 5):
         value = getattr(item, f"param{i}")
         # NaN is MAVLink's "use the vehicle's default" (e.g. yaw); infinity never means anything.
-        if not isinstance(value, float) or math.isinf(value):
+        if not _is_number(value) or math.isinf(value):
             raise MissionFileError(f"{where}: param{i} must be a number or NaN, got {value!r}")
-    if not isinstance(item.z, float) or not math.isfinite(item.z):
+    if not _is_number(item.z) or not math.isfinite(item.z):
         raise MissionFileError(f"{where}: altitude/param7 must be a finite number, got {item.z!r}")
     for axis in ("x", "y"):
         v = getattr(item, axis)
-        if not isinstance(v, int) or not INT32_MIN <= v <= INT32_MAX:
+        if isinstance(v, bool) or not isinstance(v, int) or not INT32_MIN <= v <= INT32_MAX:
             raise MissionFileError(f"{where}: {axis} must be a 32-bit integer, got {v!r}")
     if item.frame in GLOBAL_FRAMES:
         degrees_to_e7(item.x / 1e7, 90.0, "latitude", where)

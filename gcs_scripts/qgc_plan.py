@@ -18,7 +18,7 @@ from gcs_scripts.mission_plan import (AMSL_FRAMES, FENCE_FRAME, FRAME_MISSION,
                                       NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
                                       NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_RALLY_POINT,
                                       RALLY_FRAME, RELATIVE_ALT_FRAMES, HomePosition,
-                                      MissionFileError, MissionPlan, check_item, degrees_to_e7,
+                                      MissionPlan, check_item, coordinate_e7,
                                       e7_to_degrees, is_positional, polygon_runs)
 from quadsitl.mission_item import (GLOBAL_FRAMES, MISSION_TYPE_FENCE, MISSION_TYPE_MISSION,
                                    MISSION_TYPE_RALLY, MissionItem)
@@ -68,7 +68,9 @@ def parse_plan(text: str, path: str) -> MissionPlan:
 
     fence = _fence(r, doc["geoFence"])
     rally = _rally(r, doc["rallyPoints"])
-    return MissionPlan(items, fence, rally, home, cruise, hover)
+    plan = MissionPlan(items, fence, rally, home, cruise, hover)
+    plan.check(path)    # the whole plan once more: fence polygons complete, numbering
+    return plan
 
 
 def _positive(r: JsonReader, value, where: str) -> float:
@@ -78,12 +80,17 @@ def _positive(r: JsonReader, value, where: str) -> float:
     return v
 
 
-def _lat_lon(r: JsonReader, lat, lon, where: str) -> tuple[int, int]:
-    try:
-        return (degrees_to_e7(r.number(lat, f"{where}[0]"), 90.0, "latitude", ""),
-                degrees_to_e7(r.number(lon, f"{where}[1]"), 180.0, "longitude", ""))
-    except MissionFileError as exc:
-        raise r.error(where, str(exc).removeprefix(": ")) from None
+def _lat_lon(r: JsonReader, lat, lon, where: str, first: int = 0) -> tuple[int, int]:
+    """Degrees at ``where[first]``, ``where[first + 1]`` as degE7, range-checked."""
+    out = []
+    for k, (value, limit, what) in enumerate(((lat, 90.0, "latitude"),
+                                              (lon, 180.0, "longitude"))):
+        at = f"{where}[{first + k}]"
+        try:
+            out.append(coordinate_e7(r.number(value, at), limit, what))
+        except ValueError as exc:
+            raise r.error(at, str(exc)) from None
+    return out[0], out[1]
 
 
 def _home(r: JsonReader, value, where: str) -> HomePosition:
@@ -111,7 +118,7 @@ def _simple_item(r: JsonReader, value, index: int) -> MissionItem:
             enumerate(params[:4])]
     # params 5–7 travel as MISSION_ITEM_INT x, y (integers) and z: no NaN there.
     if frame in GLOBAL_FRAMES:
-        x, y = _lat_lon(r, params[4], params[5], f"{where}.params[4:6]")
+        x, y = _lat_lon(r, params[4], params[5], f"{where}.params", first=4)
     else:
         x = _integral(r, params[4], f"{where}.params[4]")
         y = _integral(r, params[5], f"{where}.params[5]")

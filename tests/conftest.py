@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import os
+
+# Real ground stations speak MAVLink 2 to PX4; make pymavlink's mavutil do the same.
+os.environ.setdefault("MAVLINK20", "1")
 import socket
 import subprocess
 import sys

@@ -7,10 +7,10 @@ import math
 import time
 
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as MAV
 
 from tests.conftest import free_instance
 
-MAV = mavutil.mavlink
 
 
 class Vehicle:
@@ -25,6 +25,8 @@ class Vehicle:
                                               source_system=254, source_component=190,
                                               dialect="common")
         self.last: dict[str, object] = {}
+        self.log: list = []   # every message from the vehicle, in arrival order
+        self.command_mark = 0  # len(log) when the last command was sent
         self.texts: list[str] = []
         self.truth: list[tuple[float, float, float, float]] = []  # (t_s, n, e, d)
         self._hello_at = 0.0
@@ -56,6 +58,7 @@ class Vehicle:
             got = True
             t = m.get_type()
             self.last[t] = m
+            self.log.append(m)
             if t == "STATUSTEXT":
                 self.texts.append(m.text)
         for m in iter(lambda: self.ctl.recv_match(blocking=False), None):
@@ -74,10 +77,19 @@ class Vehicle:
                 return value
         raise AssertionError(f"timed out waiting for {what}; last texts: {self.texts[-5:]}")
 
-    def wait_message(self, type_: str, condition=lambda m: True, timeout_s: float = 30.0):
-        self.last.pop(type_, None)
-        return self.wait(lambda: (m := self.last.get(type_)) is not None and condition(m) and m,
-                         timeout_s, type_)
+    def wait_message(self, type_: str, condition=lambda m: True, timeout_s: float = 30.0,
+                     since: int | None = None):
+        """The first ``type_`` message meeting ``condition`` that arrives after index ``since``
+        of the log (default: after this call)."""
+        start = len(self.log) if since is None else since
+
+        def found():
+            for m in self.log[start:]:
+                if m.get_type() == type_ and condition(m):
+                    return m
+            return None
+
+        return self.wait(found, timeout_s, type_)
 
     # ---- state ----------------------------------------------------------------------------
     @property
@@ -98,14 +110,18 @@ class Vehicle:
 
     # ---- commands -------------------------------------------------------------------------
     def set_param(self, name: str, value: float) -> float:
+        mark = len(self.log)
         self.gcs.mav.param_set_send(self.sysid, 1, name.encode(), value,
                                     MAV.MAV_PARAM_TYPE_REAL32)
-        return self.wait_message("PARAM_VALUE", lambda m: m.param_id == name).param_value
+        return self.wait_message("PARAM_VALUE", lambda m: m.param_id == name,
+                                 since=mark).param_value
 
     def command(self, command: int, *params: float) -> int:
         p = list(params) + [0.0] * (7 - len(params))
+        self.command_mark = len(self.log)
         self.gcs.mav.command_long_send(self.sysid, 1, command, 0, *p)
-        return self.wait_message("COMMAND_ACK", lambda m: m.command == command).result
+        return self.wait_message("COMMAND_ACK", lambda m: m.command == command,
+                                 since=self.command_mark).result
 
     def wait_prearm_ok(self, timeout_s: float = 60.0) -> None:
         bit = MAV.MAV_SYS_STATUS_PREARM_CHECK

@@ -1,0 +1,165 @@
+"""Command, stream and parameter protocols over real UDP (pymavlink as the ground station)."""
+from __future__ import annotations
+
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from autopilot.modes import FlightMode
+from tests.stack import MAV, Vehicle
+
+pytestmark = pytest.mark.integration
+NAN = float("nan")
+
+
+def count_in_sim_time(v: Vehicle, type_: str, seconds: float) -> int:
+    """How many ``type_`` messages arrive over ``seconds`` of simulated time."""
+    seen = []
+    v.fly_for(0.5)
+    start = v.sim_time_s()
+    deadline = time.monotonic() + 30
+    while v.sim_time_s() < start + seconds and time.monotonic() < deadline:
+        for m in iter(lambda: v.gcs.recv_match(type=type_, blocking=False), None):
+            seen.append(m)
+        v.pump()
+    return len(seen)
+
+
+def test_set_message_interval_changes_and_stops_a_stream(vehicle_factory):
+    v = vehicle_factory()
+    assert v.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ALTITUDE, 100_000) \
+        == MAV.MAV_RESULT_ACCEPTED
+    assert count_in_sim_time(v, "ALTITUDE", 4.0) == pytest.approx(40, rel=0.2)
+    assert v.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_ALTITUDE, -1) \
+        == MAV.MAV_RESULT_ACCEPTED
+    v.fly_for(0.5)
+    assert count_in_sim_time(v, "ALTITUDE", 3.0) == 0
+    assert v.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 65000, 1000) == MAV.MAV_RESULT_UNSUPPORTED
+
+
+def test_request_message_returns_autopilot_version_with_only_what_is_implemented(
+        vehicle_factory):
+    v = vehicle_factory()
+    assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION) \
+        == MAV.MAV_RESULT_ACCEPTED
+    ver = v.wait_message("AUTOPILOT_VERSION", since=v.command_mark)
+    caps = ver.capabilities
+    for needed in (MAV.MAV_PROTOCOL_CAPABILITY_MAVLINK2, MAV.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT,
+                   MAV.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+                   MAV.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE):
+        assert caps & needed
+    for absent in (MAV.MAV_PROTOCOL_CAPABILITY_FTP, MAV.MAV_PROTOCOL_CAPABILITY_TERRAIN,
+                   MAV.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+                   MAV.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION):
+        assert not caps & absent
+    assert ver.flight_sw_version >> 24 == 1 and ver.uid != 0
+    # PROTOCOL_VERSION is not in the dialects we speak: say so rather than send garbage.
+    assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, 300) == MAV.MAV_RESULT_UNSUPPORTED
+    # Home is set on arming: before that the message exists but cannot be had yet.
+    assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_HOME_POSITION) \
+        == MAV.MAV_RESULT_TEMPORARILY_REJECTED
+    assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_ATTITUDE) \
+        == MAV.MAV_RESULT_ACCEPTED
+    assert v.wait_message("ATTITUDE", since=v.command_mark) is not None
+
+
+def test_retransmitted_command_is_acknowledged_but_not_executed_twice(vehicle_factory):
+    v = vehicle_factory()
+    v.wait_prearm_ok()
+    assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: v.armed, 10, "armed")
+    texts_before = sum("Armed by" in t for t in v.texts)
+    v.gcs.mav.command_long_send(v.sysid, 1, MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1, 1, 0, 0, 0, 0,
+                                0, 0)  # confirmation 1: a retry of the same command
+    ack = v.wait_message("COMMAND_ACK")
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    v.fly_for(1.0)
+    assert sum("Armed by" in t for t in v.texts) == texts_before
+
+
+def test_command_int_takeoff_and_reposition_then_rtl_lands_at_home(vehicle_factory):
+    v = vehicle_factory(ap_args=("--param", "RTL_RETURN_ALT=8", "--param", "RTL_DESCEND_ALT=4",
+                                 "--param", "MIS_TAKEOFF_ALT=4"))
+    v.wait_prearm_ok()
+    assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) == MAV.MAV_RESULT_ACCEPTED
+    home = v.wait_message("HOME_POSITION", since=v.command_mark)
+    v.gcs.mav.command_int_send(v.sysid, 1, MAV.MAV_FRAME_GLOBAL, MAV.MAV_CMD_NAV_TAKEOFF, 0, 0,
+                               NAN, 0, 0, NAN, 0, 0, NAN)
+    assert v.wait_message("COMMAND_ACK").result == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: v.custom_mode == FlightMode.LOITER.custom_mode and v.truth_alt_m() > 3.5,
+           90, "takeoff")
+    # 20 m north of home at 6 m above it.
+    lat = home.latitude + int(20 / 111_200 * 1e7)
+    v.gcs.mav.command_int_send(v.sysid, 1, MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                               MAV.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, NAN, lat,
+                               home.longitude, 6.0)
+    assert v.wait_message("COMMAND_ACK").result == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: v.truth and abs(v.truth[-1][1] - 20) < 1.0 and abs(v.truth_alt_m() - 6) < 0.5,
+           90, "reposition 20 m north")
+    assert v.command(MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH) == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: v.custom_mode == FlightMode.RTL.custom_mode, 10, "RTL mode")
+    peak = [0.0]
+
+    def back_home_and_disarmed():
+        peak[0] = max(peak[0], v.truth_alt_m())
+        return not v.armed
+
+    v.wait(back_home_and_disarmed, 180, "RTL landing and disarm")
+    assert peak[0] >= 7.5  # climbed to RTL_RETURN_ALT first
+    n, e = v.truth[-1][1], v.truth[-1][2]
+    assert abs(n) < 1.5 and abs(e) < 1.5 and abs(v.truth_alt_m()) < 0.05
+
+
+def test_parameters_persist_across_an_autopilot_restart(spawn, tmp_path):
+    from tests.conftest import free_instance
+    i = free_instance()
+    storage = str(tmp_path / "state")
+    ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--storage-dir", storage)
+    spawn("-m", "simulator", "--instance", str(i), "--speed", "2", "--quiet")
+    v = Vehicle(i)
+    try:
+        assert v.set_param("MIS_TAKEOFF_ALT", 12.5) == 12.5
+        assert v.set_param("MPC_XY_CRUISE", 99.0) != 99.0  # out of range: not stored either
+    finally:
+        v.close()
+    assert ap.stop()[0] == 0
+    spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--storage-dir", storage)
+    v = Vehicle(i)
+    try:
+        v.gcs.mav.param_request_read_send(v.sysid, 1, b"MIS_TAKEOFF_ALT", -1)
+        assert v.wait_message("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT") \
+            .param_value == 12.5
+        v.gcs.mav.param_request_read_send(v.sysid, 1, b"MPC_XY_CRUISE", -1)
+        assert v.wait_message("PARAM_VALUE", lambda m: m.param_id == "MPC_XY_CRUISE") \
+            .param_value == 5.0
+    finally:
+        v.close()
+
+
+def test_two_ground_stations_on_one_port_both_get_telemetry_and_their_own_acks(
+        vehicle_factory):
+    v = vehicle_factory()
+    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + v.instance}",
+                                       source_system=250, source_component=191,
+                                       dialect="common")
+    try:
+        other.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        hb = other.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+        assert hb is not None and hb.get_srcSystem() == v.sysid
+        v.wait_message("HEARTBEAT")  # the first station still hears the vehicle
+        other.mav.command_long_send(v.sysid, 1, 31337, 0, 0, 0, 0, 0, 0, 0, 0)
+        ack = other.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
+        assert ack is not None and (ack.target_system, ack.target_component) == (250, 191)
+    finally:
+        other.close()
+
+
+def test_timesync_and_ping_are_answered(vehicle_factory):
+    v = vehicle_factory()
+    v.gcs.mav.timesync_send(0, 123456789)
+    ts = v.wait_message("TIMESYNC")
+    assert ts.ts1 == 123456789 and ts.tc1 > 0
+    v.gcs.mav.ping_send(42, 7, 0, 0)
+    ping = v.wait_message("PING")
+    assert (ping.time_usec, ping.seq, ping.target_system) == (42, 7, 255)
