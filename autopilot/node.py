@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import development as mavlink_dev
 
 from autopilot import telemetry
 from autopilot.commands import PX4_VERSION, CommandHandler
+from autopilot.mission import MissionProtocol, MissionStore, MissionStoreError
 from autopilot.mission_executor import MissionExecutor
 from autopilot.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ, MSG_IDS, SIM_RATES_HZ, Stream
 from autopilot.commander import Commander, HealthReport, Outcome, Result
@@ -133,7 +134,18 @@ class AutopilotNode:
         self._next_health_us = 0
         self._cascade_status = None
         self._current_seq = 0
-        self.mission_protocol = None   # the mission protocol plugs in here (autopilot/mission)
+        self._next_mission_current_us = 0
+        self.mission_store = MissionStore(directory=cfg.storage_dir)
+        if cfg.storage_dir is not None:
+            try:
+                self.mission_store.load()
+            except MissionStoreError as exc:
+                print(f"autopilot: stored missions not loaded: {exc}", file=sys.stderr,
+                      flush=True)
+        self.mission_protocol = MissionProtocol(self.mission_store, self.sysid,
+                                                MAV_COMP_ID_AUTOPILOT1,
+                                                on_list_changed=self._mission_list_changed)
+        self.mission_items = list(self.mission_store.items(mi.MISSION_TYPE_MISSION))
 
     # ---- parameters -----------------------------------------------------------------------
     def _apply_params(self) -> None:
@@ -271,6 +283,8 @@ class AutopilotNode:
             baro_ok=self._baro_ref_m is not None,
             gps_ok=self._gps_ok and self.time_us - self._last_gps_us < 1_000_000,
             estimator_ok=converged or truth_ok, position_ok=position_ok)
+        if self.home is None and converged and self.commander.health.gps_ok:
+            self.set_home_here()  # as PX4: home as soon as the position is good, again on arming
 
     def _control(self, dt_s: float, fields: int) -> None:
         out = self.ekf.output()
@@ -397,6 +411,9 @@ class AutopilotNode:
             imu=imu_t, **extra)
 
     def _emit_telemetry(self) -> None:
+        if self.time_us >= self._next_mission_current_us:
+            self._next_mission_current_us = self.time_us + 1_000_000
+            self._send_mission_current()
         snap = None
         for stream in self.streams:
             if stream.any_due(self.time_us):
@@ -423,11 +440,10 @@ class AutopilotNode:
         caps = (mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
-        if self.mission_protocol is not None:
-            caps |= (mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
         return mavlink2.MAVLink_autopilot_version_message(
             caps, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
             0x5153000000000000 | self.sysid, [0] * 18)
@@ -486,6 +502,20 @@ class AutopilotNode:
         alt = item.z + (self.home[2] if item.frame in mi.RELATIVE_ALT_FRAMES else 0.0)
         return self.ltp.ned_from_geodetic(item.x * 1e-7, item.y * 1e-7, alt)
 
+    # ---- missions --------------------------------------------------------------------------
+    def _handle_mission(self, link: MavlinkUdp, m) -> None:
+        # Mission transfer timers are link timers: wall time, whatever the speed factor.
+        for reply in self.mission_protocol.handle(m, time.monotonic(), link):
+            link.queue(reply)
+
+    def _mission_list_changed(self, *args) -> None:
+        items = list(self.mission_store.items(mi.MISSION_TYPE_MISSION))
+        if items != self.mission_items:
+            self.mission_items = items
+            self._current_seq = self.mission_store.current_seq
+            if self.navigator.mission is not None and self.commander.mode != FlightMode.MISSION:
+                self.navigator.mission = None  # a new plan starts from its current item
+
     # ---- links -----------------------------------------------------------------------------
     def _handle_gcs(self, link: MavlinkUdp) -> None:
         for m in link.receive():
@@ -511,7 +541,7 @@ class AutopilotNode:
                     link.queue(r)
                 for w in warnings:
                     link.queue(telemetry.statustext(w, mavlink2.MAV_SEVERITY_WARNING))
-        elif t.startswith("MISSION_") and self.mission_protocol is not None:
+        elif self.mission_protocol.handles(t):
             self._handle_mission(link, m)
         elif t == "TIMESYNC" and m.tc1 == 0:
             link.queue(mavlink2.MAVLink_timesync_message(self.time_us * 1000, m.ts1))
@@ -567,6 +597,9 @@ class AutopilotNode:
                     self._handle_gcs(self.gcs)
                 if self.api.sock in ready:
                     self._handle_gcs(self.api)
+                for link, msg in self.mission_protocol.tick(time.monotonic()):
+                    link.queue(msg)
+                    link.flush()
                 if not ready and timeout > 0.0 and time.monotonic() - last_hello > 1.0:
                     # No simulated time is passing (simulator absent or waiting): keep the
                     # links alive on wall time — a link timer, and the udpout first word.

@@ -108,7 +108,9 @@ class Link:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 return None
-            self.conn.select(min(remaining, self._next_heartbeat - time.monotonic(), 0.05))
+            # Wake for the next heartbeat too; 50 ms caps the latency of a missed wake-up.
+            self.conn.select(max(0.0, min(remaining, self._next_heartbeat - time.monotonic(),
+                                          0.05)))
 
     def drain(self) -> None:
         """Drop what has already arrived, so a reply cannot be confused with an older one."""

@@ -76,9 +76,9 @@ def upload(link: Link, items, mission_type: int = MISSION_TYPE_MISSION,
         if m is None:
             misses += 1
             if misses > retries:
-                waiting = "a request for item 0" if last_sent is None else (
+                waiting = "request for item 0" if last_sent is None else (
                     "MISSION_ACK" if last_sent == len(items) - 1 else
-                    f"a request after item {last_sent}")
+                    f"request after item {last_sent}")
                 raise MissionTransferError(f"{what}: no {waiting} after {retries + 1} tries "
                                            f"{timeout_s:g} s apart")
             send_count() if last_sent is None else send_item(last_sent)
@@ -88,6 +88,8 @@ def upload(link: Link, items, mission_type: int = MISSION_TYPE_MISSION,
                 raise _rejected(what, m)
             if len(requested) == len(items):
                 return
+            if not requested:
+                continue   # a repeated ACK of an earlier transfer: this one has not started
             raise MissionTransferError(f"{what}: vehicle accepted after requesting only "
                                        f"{len(requested)} of {len(items)} items")
         if not 0 <= m.seq < len(items):
@@ -105,6 +107,11 @@ def download(link: Link, mission_type: int = MISSION_TYPE_MISSION,
     mav, sysid, compid = link.mav, link.target_system, link.target_component
     mine = _for_us(link, mission_type)
 
+    def not_accepted(m) -> bool:
+        # During a download only a refusal is an answer; an ACCEPTED ACK is a late repeat from
+        # an earlier upload.
+        return mine(m) and not (m.get_type() == "MISSION_ACK" and m.type == MAV_MISSION_ACCEPTED)
+
     def cancel():
         mav.mission_ack_send(sysid, compid, MAV_MISSION_OPERATION_CANCELLED, mission_type)
 
@@ -112,7 +119,7 @@ def download(link: Link, mission_type: int = MISSION_TYPE_MISSION,
     count_msg = None
     for _ in range(retries + 1):
         mav.mission_request_list_send(sysid, compid, mission_type)
-        count_msg = link.recv({"MISSION_COUNT", "MISSION_ACK"}, timeout_s, mine)
+        count_msg = link.recv({"MISSION_COUNT", "MISSION_ACK"}, timeout_s, not_accepted)
         if count_msg is not None:
             break
     if count_msg is None:
@@ -126,7 +133,8 @@ def download(link: Link, mission_type: int = MISSION_TYPE_MISSION,
         for _ in range(retries + 1):
             mav.mission_request_int_send(sysid, compid, seq, mission_type)
             m = link.recv({"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}, timeout_s,
-                          lambda m: mine(m) and (m.get_type() == "MISSION_ACK" or m.seq == seq))
+                          lambda m: not_accepted(m) and (m.get_type() == "MISSION_ACK"
+                                                         or m.seq == seq))
             if m is not None:
                 break
         else:

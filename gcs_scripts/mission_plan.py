@@ -136,23 +136,32 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def check_item(item: MissionItem, mission_type: int, where: str) -> None:
-    """Raise MissionFileError (prefixed by ``where``) unless ``item`` is one we can fly/store."""
-    if item.command not in COMMANDS:
-        raise MissionFileError(f"{where}: unsupported command {item.command} (supported: "
+def check_command_and_frame(command: int, frame: int, mission_type: int, where: str) -> None:
+    """The command is one we support, in the right list, with a frame that fits it. Parsers
+    call this before they interpret params 5–7, whose meaning depends on the frame."""
+    if command not in COMMANDS:
+        raise MissionFileError(f"{where}: unsupported command {command} (supported: "
                                + ", ".join(f"{c} {n[0][8:]}" for c, n in COMMANDS.items()) + ")")
-    name, kind, positional = COMMANDS[item.command]
-    if kind != mission_type or item.mission_type != mission_type:
+    name, kind, positional = COMMANDS[command]
+    if kind != mission_type:
         raise MissionFileError(
             f"{where}: {name} is a {MISSION_TYPE_NAMES[kind]} item, found among "
-            f"{MISSION_TYPE_NAMES.get(mission_type, mission_type)} items "
-            f"(mission_type {item.mission_type})")
-    if item.frame not in SUPPORTED_FRAMES:
-        raise MissionFileError(f"{where}: unsupported frame {item.frame} (supported: "
+            f"{MISSION_TYPE_NAMES.get(mission_type, mission_type)} items")
+    if frame not in SUPPORTED_FRAMES:
+        raise MissionFileError(f"{where}: unsupported frame {frame} (supported: "
                                + ", ".join(f"{f} {n}" for f, n in SUPPORTED_FRAMES.items()) + ")")
-    if positional and item.frame not in GLOBAL_FRAMES:
+    if positional and frame not in GLOBAL_FRAMES:
         raise MissionFileError(f"{where}: {name} carries a position, so its frame must be a "
-                               f"global one, not {SUPPORTED_FRAMES[item.frame]}")
+                               f"global one, not {SUPPORTED_FRAMES[frame]}")
+
+
+def check_item(item: MissionItem, mission_type: int, where: str) -> None:
+    """Raise MissionFileError (prefixed by ``where``) unless ``item`` is one we can fly/store."""
+    check_command_and_frame(item.command, item.frame, mission_type, where)
+    name = COMMANDS[item.command][0]
+    if item.mission_type != mission_type:
+        raise MissionFileError(f"{where}: mission_type {item.mission_type} among "
+                               f"{MISSION_TYPE_NAMES.get(mission_type, mission_type)} items")
     for flag in ("current", "autocontinue"):
         if getattr(item, flag) not in (0, 1):
             raise MissionFileError(f"{where}: {flag} must be 0 or 1, got {getattr(item, flag)!r}")

@@ -18,7 +18,8 @@ from gcs_scripts.mission_plan import (AMSL_FRAMES, FENCE_FRAME, FRAME_MISSION,
                                       NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
                                       NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_RALLY_POINT,
                                       RALLY_FRAME, RELATIVE_ALT_FRAMES, HomePosition,
-                                      MissionPlan, check_item, coordinate_e7,
+                                      MissionPlan, check_command_and_frame, check_item,
+                                      coordinate_e7,
                                       e7_to_degrees, is_positional, polygon_runs)
 from quadsitl.mission_item import (GLOBAL_FRAMES, MISSION_TYPE_FENCE, MISSION_TYPE_MISSION,
                                    MISSION_TYPE_RALLY, MissionItem)
@@ -114,6 +115,7 @@ def _simple_item(r: JsonReader, value, index: int) -> MissionItem:
     if jump_id < 0:
         raise r.error(f"{where}.doJumpId", f"must be ≥ 0, got {jump_id}")
     params = r.array(v["params"], f"{where}.params", 7)
+    check_command_and_frame(command, frame, MISSION_TYPE_MISSION, f"{r.path}: {where}")
     p1_4 = [r.number(p, f"{where}.params[{k}]", null_is_nan=True) for k, p in
             enumerate(params[:4])]
     # params 5–7 travel as MISSION_ITEM_INT x, y (integers) and z: no NaN there.

@@ -11,7 +11,8 @@ from __future__ import annotations
 import math
 
 from gcs_scripts.mission_plan import (FRAME_GLOBAL, NAV_WAYPOINT, HomePosition, MissionFileError,
-                                      MissionPlan, check_item, coordinate_e7, e7_to_degrees)
+                                      MissionPlan, check_command_and_frame, check_item,
+                                      coordinate_e7, e7_to_degrees)
 from quadsitl.mission_item import GLOBAL_FRAMES, MISSION_TYPE_MISSION, MissionItem
 
 HEADER = "QGC WPL 110"
@@ -47,6 +48,7 @@ def parse_wpl(text: str, path: str) -> MissionPlan:
         if index == 0:
             home = _home(command, frame, params[4:7], where)
             continue
+        check_command_and_frame(command, frame, MISSION_TYPE_MISSION, where)
         x, y = _xy(frame, params[4], params[5], where)
         item = MissionItem(index - 1, frame, command, current, autocontinue, *params[:4], x, y,
                            params[6], MISSION_TYPE_MISSION)

@@ -30,7 +30,8 @@ def _build(cls, **fields):
 def _legacy_coordinate(value: float, frame: int, n: int, seq: int) -> tuple[int | None, Verdict]:
     """MISSION_ITEM's float x/y into MISSION_ITEM_INT's integer form (degrees × 1e7 for global
     frames, metres × 1e4 for local ones, as-is for MAV_FRAME_MISSION parameters)."""
-    result = mavlink2.MAV_MISSION_INVALID_PARAM5_X if n == 5 else mavlink2.MAV_MISSION_INVALID_PARAM6_Y
+    result = (mavlink2.MAV_MISSION_INVALID_PARAM5_X if n == 5
+              else mavlink2.MAV_MISSION_INVALID_PARAM6_Y)
     if not math.isfinite(value):
         return None, Verdict(result, f"item {seq}: param{n} is not finite")
     scale = 1e7 if frame in POSITION_FRAMES else 1e4 if frame in _LOCAL_FRAMES else 1.0
@@ -41,7 +42,10 @@ def _legacy_coordinate(value: float, frame: int, n: int, seq: int) -> tuple[int 
 
 
 def item_from_message(m) -> tuple[MissionItem | None, Verdict]:
-    """A MissionItem from MISSION_ITEM_INT or legacy MISSION_ITEM, or why it cannot be one."""
+    """A MissionItem from MISSION_ITEM_INT or legacy MISSION_ITEM, or why it cannot be one.
+
+    MISSION_ITEM_INT's x/y are taken as degrees × 1e7 in every global frame, the non-INT
+    variants included: that is what PX4 and QGroundControl do (the spec notes the ambiguity)."""
     x, y = m.x, m.y
     if m.get_type() == "MISSION_ITEM":
         x, verdict = _legacy_coordinate(m.x, m.frame, 5, m.seq)

@@ -5,6 +5,17 @@ mavlink_mission.cpp is the model. No sockets here: the node passes every mission
 ``handle`` and sends back, on the link it came from, what that returns; it calls ``tick``
 often (every loop, at least 10 Hz) and sends each ``(sender, message)`` it returns.
 
+Wiring in the node (the node owns sockets and time):
+- at start: ``store = MissionStore(directory=...)``; ``store.load()`` (a MissionStoreError
+  means a bad file: report it, fly with empty lists); ``MissionProtocol(store, sysid, 1,
+  on_list_changed=..., on_current_changed=...)``.
+- every received message ``m`` with ``proto.handles(m.get_type())``: queue each of
+  ``proto.handle(m, time.monotonic(), link)`` on ``link``.
+- every loop: for ``link, msg in proto.tick(time.monotonic())``: ``link.queue(msg)``.
+- stream ``proto.mission_current_message(state, mode)`` (PX4: 1 Hz, and whenever the
+  navigator moves ``store.set_current(...)``); send ``proto.item_reached_message(seq)`` when
+  an item is reached; set ``proto.deny_upload_reason[type]`` while a change would be unsafe.
+
 Choices, and why:
 - Upload: the vehicle pulls items in order with MISSION_REQUEST_INT (also when the GCS answers
   with legacy MISSION_ITEM). An out-of-order item is dropped and the expected one re-requested,
@@ -29,6 +40,9 @@ Choices, and why:
   in flight; the default is None (allowed) for every list.
 - A MISSION_ACK other than ACCEPTED from the uploading partner cancels its upload (the spec:
   "errors are unrecoverable"; both ends go idle, the old list stays).
+- opaque_id (MISSION_ACK, MISSION_COUNT, MISSION_CURRENT's *_id): ``store.opaque_id(type)``,
+  a CRC-32 of the list, 0 when empty. It goes on the wire only if the installed pymavlink
+  dialect has those fields (2.4.50's does not); see messages.py.
 - Timers are link timers: ``now_s`` should be the node's wall-clock monotonic time, because the
   peer's retries run on its wall clock whatever the simulation speed.
 """
@@ -48,6 +62,7 @@ from quadsitl.mission_item import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MISS
 R = mavlink2
 MAV_COMP_ID_MISSIONPLANNER = mavlink2.MAV_COMP_ID_MISSIONPLANNER
 MAX_DOWNLOADS = 16  # snapshots kept at once (each is a reference to an immutable tuple)
+MAX_OUTCOMES = 16   # partners whose last upload outcome is remembered
 _ID_FIELDS = {MISSION_TYPE_MISSION: "mission_id", MISSION_TYPE_FENCE: "fence_id",
               MISSION_TYPE_RALLY: "rally_points_id"}
 
@@ -60,8 +75,7 @@ class MissionProtocol:
                  on_current_changed: Callable[[int], None] | None = None):
         """``on_list_changed(mission_type)`` runs after a list was replaced (upload, partial
         write, clear); ``on_current_changed(seq)`` after MISSION_SET_CURRENT moved the current
-        item. ``session_timeout_s``: how long an idle download snapshot or an upload outcome is
-        kept."""
+        item. ``session_timeout_s``: how long an idle download snapshot is kept."""
         self.store = store
         self.system_id = system_id
         self.component_id = component_id
@@ -76,6 +90,7 @@ class MissionProtocol:
         self._upload: Upload | None = None
         self._downloads: dict[tuple[Partner, int], Download] = {}
         self._outcomes: dict[Partner, Outcome] = {}
+        self._events: list[Callable[[], None]] = []  # callbacks due after the current message
         self._handlers = {
             "MISSION_COUNT": self._on_count,
             "MISSION_ITEM_INT": self._on_item,
@@ -106,12 +121,19 @@ class MissionProtocol:
         source = (msg.get_srcSystem(), msg.get_srcComponent())
         if source == (self.system_id, self.component_id):
             return []  # our own message looped back
+        self._events.clear()
         try:
-            return handler(msg, now_s, (sender, *source))
+            replies = handler(msg, now_s, (sender, *source))
         except (AttributeError, TypeError, ValueError, OverflowError):
             # A message whose fields are not what the definition says (hand-built, or from a
-            # broken peer): nothing was changed yet, say so and carry on.
+            # broken peer): the fields are read before anything changes; say so, carry on.
+            self._events.clear()
             return [messages.statustext(f"Mission: malformed {msg.get_type()} ignored")]
+        # The node's callbacks run outside the guard above: their errors are theirs to see.
+        events, self._events = self._events, []
+        for event in events:
+            event()
+        return replies
 
     def tick(self, now_s: float) -> list[tuple[Hashable, object]]:
         """Retries, timeouts and expiries: ``(sender, message)`` pairs to send."""
@@ -120,13 +142,7 @@ class MissionProtocol:
         if up is not None and now_s - up.last_request_s >= self.retry_interval_s:
             sender = up.partner[0]
             if up.retries >= self.max_retries:
-                self._upload = None
-                self._remember(up.partner, up.mission_type, None,
-                               R.MAV_MISSION_OPERATION_CANCELLED, now_s)
-                out.append((sender, self._ack(up.partner, R.MAV_MISSION_OPERATION_CANCELLED,
-                                              up.mission_type)))
-                out.append((sender, messages.statustext(
-                    f"Mission upload timed out at item {up.next_seq}; old plan kept")))
+                out += [(sender, m) for m in self._give_up(up, now_s, "timed out")]
             else:
                 up.retries += 1
                 up.last_request_s = now_s
@@ -134,9 +150,6 @@ class MissionProtocol:
         for key, d in list(self._downloads.items()):
             if now_s - d.last_activity_s > self.session_timeout_s:
                 del self._downloads[key]
-        for partner, o in list(self._outcomes.items()):
-            if now_s > o.expires_s:
-                del self._outcomes[partner]
         return out
 
     def mission_current_message(self, mission_state: int | None = None,
@@ -176,8 +189,19 @@ class MissionProtocol:
 
     def _remember(self, partner: Partner, mission_type: int, seq: int | None, result: int,
                   now_s: float, opaque_id: int = 0) -> None:
-        self._outcomes[partner] = Outcome(mission_type, seq, result, opaque_id,
-                                          now_s + self.session_timeout_s)
+        self._outcomes.pop(partner, None)
+        if len(self._outcomes) >= MAX_OUTCOMES:
+            del self._outcomes[min(self._outcomes, key=lambda p: self._outcomes[p].ended_s)]
+        self._outcomes[partner] = Outcome(mission_type, seq, result, opaque_id, now_s)
+
+    def _give_up(self, up: Upload, now_s: float, why: str) -> list:
+        """Cancel the upload (the spec's OPERATION_CANCELLED); a late item gets the same."""
+        self._upload = None
+        self._remember(up.partner, up.mission_type, None, R.MAV_MISSION_OPERATION_CANCELLED,
+                       now_s)
+        return [self._ack(up.partner, R.MAV_MISSION_OPERATION_CANCELLED, up.mission_type),
+                messages.statustext(f"Mission upload {why} at item {up.next_seq}; "
+                                    f"old plan kept")]
 
     def _reject(self, partner: Partner, mission_type: int, result: int, reason: str,
                 now_s: float, seq: int | None) -> list:
@@ -229,7 +253,7 @@ class MissionProtocol:
         if last_seq is not None:
             self._remember(partner, mission_type, last_seq, R.MAV_MISSION_ACCEPTED, now_s,
                            opaque_id)
-        self.on_list_changed(mission_type)
+        self._events.append(lambda: self.on_list_changed(mission_type))
         return [self._ack(partner, R.MAV_MISSION_ACCEPTED, mission_type, opaque_id)]
 
     def _begin_upload(self, partner: Partner, now_s: float, mission_type: int, first_seq: int,
@@ -261,17 +285,17 @@ class MissionProtocol:
 
     # ---- handlers ----------------------------------------------------------------------------
     def _on_count(self, m, now_s: float, partner: Partner) -> list:
-        mt = m.mission_type
+        mt, n = int(m.mission_type), int(m.count)  # a malformed field fails here, before changes
         if mt not in MISSION_TYPES:
             return [self._ack(partner, R.MAV_MISSION_INVALID, mt),
                     messages.statustext(f"Mission upload: unknown mission_type {mt}")]
         refusal = self._write_refusal(partner, mt, (mt,))
         if refusal is not None:
             return refusal
-        return self._begin_upload(partner, now_s, mt, 0, m.count - 1, m.count, partial=False)
+        return self._begin_upload(partner, now_s, mt, 0, n - 1, n, partial=False)
 
     def _on_write_partial(self, m, now_s: float, partner: Partner) -> list:
-        mt = m.mission_type
+        mt, start, end = int(m.mission_type), int(m.start_index), int(m.end_index)
         if mt not in MISSION_TYPES:
             return [self._ack(partner, R.MAV_MISSION_INVALID, mt),
                     messages.statustext(f"Partial write: unknown mission_type {mt}")]
@@ -279,37 +303,39 @@ class MissionProtocol:
         if refusal is not None:
             return refusal
         n = self.store.count(mt)
-        start, end = m.start_index, m.end_index
         if end == -1:  # the definition: -1 writes to the end of the list
             end = n - 1
         # Start within the list (or just past it, to append), end from start to one past the
         # current end (ArduPilot's rule): anything else cannot be spliced into the list.
         if not (0 <= start <= n and start <= end <= n):
             return [self._ack(partner, R.MAV_MISSION_INVALID_SEQUENCE, mt),
-                    messages.statustext(f"Partial write {m.start_index}..{m.end_index} does "
-                                        f"not fit a list of {n}")]
+                    messages.statustext(f"Partial write {start}..{m.end_index} does not fit "
+                                        f"a list of {n}")]
         return self._begin_upload(partner, now_s, mt, start, end, max(n, end + 1), partial=True)
 
     def _on_item(self, m, now_s: float, partner: Partner) -> list:
         up = self._upload
-        mt = getattr(m, "mission_type", MISSION_TYPE_MISSION)
+        mt = int(getattr(m, "mission_type", MISSION_TYPE_MISSION))
+        seq = int(m.seq)
         if up is None or up.partner != partner:
             o = self._outcomes.get(partner)
-            if o is not None and o.mission_type == mt and o.seq in (None, m.seq):
+            if o is not None and o.mission_type == mt and o.seq in (None, seq):
                 return [self._ack(partner, o.result, mt, o.opaque_id)]  # our ACK was lost
             return []  # not in a transfer with this partner: nothing sensible to answer
         if mt != up.mission_type:
             self._upload = None
             return self._reject(partner, up.mission_type, R.MAV_MISSION_INVALID,
-                                f"Mission rejected: item {m.seq} of mission_type {mt} in a "
-                                f"type {up.mission_type} upload", now_s, m.seq)
-        if m.seq == up.next_seq - 1 and up.received:
+                                f"Mission rejected: item {seq} of mission_type {mt} in a "
+                                f"type {up.mission_type} upload", now_s, seq)
+        if seq == up.next_seq - 1 and up.received:
             return []  # duplicate of the item just stored: the next request is already out
-        if m.seq != up.next_seq:
+        if seq != up.next_seq:
             # Out of order: drop it and ask again for the expected one (the spec). It counts
             # as a re-send, so a peer stuck on wrong items is eventually given up on.
             up.retries += 1
             up.last_request_s = now_s
+            if up.retries > self.max_retries:
+                return self._give_up(up, now_s, "out of sequence")
             return [self._request(up)]
         item, verdict = messages.item_from_message(m)
         if verdict.ok:
@@ -317,7 +343,7 @@ class MissionProtocol:
         if not verdict.ok:
             self._upload = None
             return self._reject(partner, up.mission_type, verdict.result,
-                                f"Mission rejected: {verdict.reason}", now_s, m.seq)
+                                f"Mission rejected: {verdict.reason}", now_s, seq)
         if item.current and up.current_seq is None:
             up.current_seq = item.seq
         # Stored without the flag: "current" is the store's index, reported on download.
@@ -393,14 +419,14 @@ class MissionProtocol:
         except MissionStoreError as exc:
             return [self._ack(partner, R.MAV_MISSION_ERROR, mt),
                     messages.statustext(f"Mission clear failed: {exc}")]
-        for t in types:
-            self.on_list_changed(t)
+        self._events += [lambda t=t: self.on_list_changed(t) for t in types]
         return [self._ack(partner, R.MAV_MISSION_ACCEPTED, mt)]
 
     def _on_set_current(self, m, now_s: float, partner: Partner) -> list:
-        if self.store.set_current(m.seq):
-            self.on_current_changed(m.seq)
+        seq = int(m.seq)
+        if self.store.set_current(seq):
+            self._events.append(lambda: self.on_current_changed(seq))
             return [self.mission_current_message()]
         # The spec: failure is told by STATUSTEXT (success by MISSION_CURRENT).
-        return [messages.statustext(f"Mission: set current {m.seq} not in list of "
+        return [messages.statustext(f"Mission: set current {seq} not in list of "
                                     f"{self.store.count(MISSION_TYPE_MISSION)}")]

@@ -60,9 +60,11 @@ class Download:
 @dataclass
 class Outcome:
     """How a partner's last upload ended, to answer the same way when it re-sends its last item
-    because our MISSION_ACK was lost (PX4 does the same)."""
+    because our MISSION_ACK was lost (PX4 does the same). Kept until that partner starts another
+    transaction, not for a set time: on a bad link the re-sent item may come many seconds later,
+    and a GCS left without an answer would retry until it gives up."""
     mission_type: int
     seq: int | None                      # the item that ended it; None: any item (aborted)
     result: int
     opaque_id: int
-    expires_s: float
+    ended_s: float

@@ -111,7 +111,9 @@ def _nonneg(item, n, what):
 
 def _optional(item, n, what):
     """A parameter where NaN means 'default/unchanged' (the spec's wording), else finite."""
-    return None if _finite_or_nan(_param(item, n)) else _bad(n, item, f"{what} must be finite or NaN")
+    if _finite_or_nan(_param(item, n)):
+        return None
+    return _bad(n, item, f"{what} must be finite or NaN")
 
 
 def _optional_nonneg(item, n, what):
@@ -268,8 +270,8 @@ def _check_position(item: MissionItem) -> Verdict | None:
 def validate_item(item: MissionItem, mission_type: int, mission_count: int) -> Verdict:
     """One item of a list of ``mission_count`` items of ``mission_type``."""
     if item.mission_type != mission_type:
-        return Verdict(R.MAV_MISSION_INVALID,
-                       f"item {item.seq}: mission_type {item.mission_type}, expected {mission_type}")
+        return Verdict(R.MAV_MISSION_INVALID, f"item {item.seq}: mission_type "
+                                              f"{item.mission_type}, expected {mission_type}")
     if item.frame not in SUPPORTED_FRAMES:
         return Verdict(R.MAV_MISSION_UNSUPPORTED_FRAME, f"item {item.seq}: frame {item.frame}")
     supported = SUPPORTED_COMMANDS.get(mission_type, frozenset())

@@ -56,9 +56,11 @@ def test_request_message_returns_autopilot_version_with_only_what_is_implemented
     assert ver.flight_sw_version >> 24 == 1 and ver.uid != 0
     # PROTOCOL_VERSION is not in the dialects we speak: say so rather than send garbage.
     assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, 300) == MAV.MAV_RESULT_UNSUPPORTED
-    # Home is set on arming: before that the message exists but cannot be had yet.
+    # Home is set once the position is good (as PX4): then it can be requested.
+    v.wait_prearm_ok()
     assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_HOME_POSITION) \
-        == MAV.MAV_RESULT_TEMPORARILY_REJECTED
+        == MAV.MAV_RESULT_ACCEPTED
+    assert v.wait_message("HOME_POSITION", since=v.command_mark) is not None
     assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, MAV.MAVLINK_MSG_ID_ATTITUDE) \
         == MAV.MAV_RESULT_ACCEPTED
     assert v.wait_message("ATTITUDE", since=v.command_mark) is not None
