@@ -39,12 +39,30 @@ class MissionExecutor:
         self._sp = None
         self._yaw = NAN
         self._jump_counts: dict[int, int] = {}
+        self.implicit_takeoff: LineSegment | None = None
 
-    def start(self, index: int, pos_ned_m, yaw_rad: float) -> None:
+    def start(self, index: int, pos_ned_m, yaw_rad: float, landed: bool = False,
+              takeoff_z_m: float = NAN) -> None:
+        """Begin at item ``index``. On the ground with no NAV_TAKEOFF next, climb straight up
+        first (to ``takeoff_z_m`` or the item's height, whichever is higher), as PX4 does."""
         self.index = max(0, min(index, len(self.items)))
         self._sp = tuple(float(v) for v in pos_ned_m)
         self._yaw = yaw_rad
         self._begin_item()
+        item = self.current
+        if landed and item is not None and item.command != mi.NAV_TAKEOFF \
+                and self._segment is not None:
+            z = min(self._segment.end[2], takeoff_z_m) if math.isfinite(takeoff_z_m) \
+                else self._segment.end[2]
+            self.implicit_takeoff = LineSegment(self._sp, (self._sp[0], self._sp[1], z),
+                                                self.params.takeoff_speed_mps,
+                                                VERTICAL_BRAKE_MPS2)
+
+    @property
+    def taking_off(self) -> bool:
+        item = self.current
+        return self.implicit_takeoff is not None or (
+            item is not None and item.command == mi.NAV_TAKEOFF)
 
     @property
     def current(self) -> mi.MissionItem | None:
@@ -114,6 +132,13 @@ class MissionExecutor:
             return TrajectorySetpoint(pos_ned_m=self._sp, vel_ned_mps=(0.0, 0.0, 0.0),
                                       yaw_rad=self._yaw)
         item = self.current
+        if self.implicit_takeoff is not None:
+            self._sp, vel = self.implicit_takeoff.step(dt_s)
+            if self.implicit_takeoff.done and abs(float(pos_ned_m[2]) - self._sp[2]) \
+                    < self.params.takeoff_acceptance_m:
+                self.implicit_takeoff = None
+                self._start_nav(item)  # now fly to the item from up here
+            return TrajectorySetpoint(pos_ned_m=self._sp, vel_ned_mps=vel, yaw_rad=self._yaw)
         if self.landing:
             if landed:
                 self.reached.append(item.seq)

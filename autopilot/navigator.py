@@ -34,7 +34,8 @@ class Navigator:
 
     # ---- mode entry ---------------------------------------------------------------------
     def enter(self, mode: FlightMode, state: VehicleState, takeoff_target_z_m: float = NAN,
-              mission: MissionExecutor | None = None, mission_index: int = 0) -> None:
+              mission: MissionExecutor | None = None, mission_index: int = 0,
+              landed: bool = False) -> None:
         """Set up the new mode from the present position and heading."""
         self.hold_yaw_rad = euler_from_quat(state.q_wxyz)[2]
         here = tuple(float(v) for v in state.pos_ned_m)
@@ -56,7 +57,8 @@ class Navigator:
             self._start_rtl(here)
         elif mode == FlightMode.MISSION and mission is not None:
             self.mission = mission
-            mission.start(mission_index, here, self.hold_yaw_rad)
+            mission.start(mission_index, here, self.hold_yaw_rad, landed,
+                          self.home_ned_m[2] - p.takeoff_alt_m)
         self._sp = here if self._segment is None else self._segment.start
 
     def _near(self, here, dist_m: float) -> bool:

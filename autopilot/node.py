@@ -311,8 +311,7 @@ class AutopilotNode:
         self._cascade_status = st
         climbing = mode == FlightMode.TAKEOFF or (
             mode == FlightMode.MISSION and self.navigator.mission is not None
-            and (cur := self.navigator.mission.current) is not None
-            and cur.command == mi.NAV_TAKEOFF)
+            and self.navigator.mission.taking_off)
         if armed and landed and not climbing:
             # On the ground with nothing asking to climb: idle, as PX4 does, not hover thrust.
             self.motor_cmd = (IDLE_COMMAND,) * 4
@@ -492,7 +491,7 @@ class AutopilotNode:
                 ex = MissionExecutor(self.mission_items, self.store.nav, self._item_ned)
                 self.navigator.enter(mode, self.state, mission=ex,
                                      mission_index=first_item if first_item is not None
-                                     else resume)
+                                     else resume, landed=self.land_detector.landed)
                 self._send_mission_current()
             else:
                 self.navigator.enter(mode, self.state)

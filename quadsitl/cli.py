@@ -1,4 +1,5 @@
-"""``quadsitl``: start simulator + autopilot pairs for ground stations (``quadsitl run``)."""
+"""``quadsitl``: start simulator + autopilot pairs for ground stations (``quadsitl run``) or
+fly a mission file headless (``quadsitl fly``, in :mod:`quadsitl.fly`)."""
 from __future__ import annotations
 
 import argparse
@@ -27,27 +28,51 @@ def _speed(text: str) -> str:
     return text
 
 
+def _add_vehicle_options(p: argparse.ArgumentParser, speed_default: str) -> None:
+    """The options ``run`` and ``fly`` share: how each vehicle is started."""
+    p.add_argument("--speed", type=_speed, default=speed_default,
+                   help=f"simulated time per wall time, or 'max' (default {speed_default})")
+    p.add_argument("--instance", type=int, default=0, help="first vehicle instance (default 0)")
+    p.add_argument("--controller", choices=["pid"], default="pid",
+                   help="flight controller (default pid: PX4-structured cascaded PID)")
+    p.add_argument("--airframe", default="quad_x_450",
+                   help=f"airframe (bundled: {', '.join(available_airframes())})")
+    p.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT",
+                   help="home position (default PX4's Zurich home)")
+    p.add_argument("--wind", type=_triple, default=None, metavar="N,E,D",
+                   help="steady wind in m/s towards north, east, down")
+    p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="autopilot parameter at start (repeatable)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadsitl", description="quadsitl: MAVLink SITL quadrotor")
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="start simulator + autopilot and wait for ground stations")
-    run.add_argument("--speed", type=_speed, default="1",
-                     help="simulated time per wall time, or 'max' (default 1)")
-    run.add_argument("--instance", type=int, default=0, help="first vehicle instance (default 0)")
+    _add_vehicle_options(run, "1")
     run.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
-    run.add_argument("--controller", choices=["pid"], default="pid",
-                     help="flight controller (default pid: PX4-structured cascaded PID)")
-    run.add_argument("--airframe", default="quad_x_450",
-                     help=f"airframe (bundled: {', '.join(available_airframes())})")
-    run.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT",
-                     help="home position (default PX4's Zurich home)")
-    run.add_argument("--wind", type=_triple, default=None, metavar="N,E,D",
-                     help="steady wind in m/s towards north, east, down")
-    run.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
-    run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                     help="autopilot parameter at start (repeatable)")
     run.add_argument("--storage-dir", default=".quadsitl", metavar="DIR",
                      help="parameters and missions persist in DIR/instance-I (default .quadsitl)")
+    fly = sub.add_parser(
+        "fly", help="headless scripted mission: start the stack, fly a mission file, stop",
+        description="Check MISSION_FILE, start simulator + autopilot, upload the mission, arm, "
+                    "fly it to completion and landing, stop both. Exit status: 0 the mission "
+                    "completed; 1 it did not (reason printed); 2 bad command line or mission "
+                    "file (nothing started); 3 timeout; 130 interrupted.")
+    fly.add_argument("mission_file", metavar="MISSION_FILE",
+                     help="QGroundControl .plan or QGC WPL 110 .waypoints file")
+    _add_vehicle_options(fly, "max")
+    fly.add_argument("--report", metavar="DIR", default=None,
+                     help="write DIR/summary.json and the two processes' logs to DIR")
+    fly.add_argument("--timeout", type=float, default=600.0, metavar="S",
+                     help="give up after S wall seconds in all (default 600)")
+    fly.add_argument("--rtl-at-end", action="store_true",
+                     help="if the vehicle is still in the air when the mission ends, send it "
+                          "home (RTL) and wait for it to land and disarm")
+    fly.add_argument("--storage-dir", default=None, metavar="DIR",
+                     help="parameters and missions persist in DIR/instance-I (default: a fresh "
+                          "temporary directory, so earlier sessions cannot change the flight)")
     return p
 
 
@@ -65,13 +90,44 @@ def vehicle_commands(args, i: int) -> tuple[list[str], list[str]]:
     return sim, ap
 
 
+def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extra=()
+                  ) -> list[subprocess.Popen]:
+    """Start vehicle ``i``: the autopilot first (it binds, PX4 style), then the simulator.
+    ``*_out``: a file for the process's stdout and stderr (default: inherit ours)."""
+    sim_cmd, ap_cmd = vehicle_commands(args, i)
+    procs = []
+    try:
+        for cmd, extra, out in ((ap_cmd, ap_extra, ap_out), (sim_cmd, sim_extra, sim_out)):
+            procs.append(subprocess.Popen(cmd + list(extra), stdout=out,
+                                          stderr=None if out is None else subprocess.STDOUT))
+    except OSError:
+        stop_processes(procs)
+        raise
+    return procs
+
+
+def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> list[int]:
+    """SIGINT (their clean stop) to every process still running, then their exit codes;
+    one that has not stopped after ``timeout_s`` is killed."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    codes = []
+    for p in procs:
+        try:
+            p.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+        codes.append(p.returncode)
+    return codes
+
+
 def run(args) -> int:
     procs: list[subprocess.Popen] = []
     for k in range(args.count):
         i = args.instance + k
-        sim_cmd, ap_cmd = vehicle_commands(args, i)
-        procs.append(subprocess.Popen(ap_cmd))   # the autopilot binds first, PX4 style
-        procs.append(subprocess.Popen(sim_cmd))
+        procs += start_vehicle(args, i)
         print(f"vehicle {i}: system id {1 + i}\n"
               f"  QGroundControl: UDP 14550 (autoconnects; the vehicle sends from 127.0.0.1:{18570 + i})\n"
               f"  MAVSDK:         udpin://0.0.0.0:{14540 + i}\n"
@@ -98,15 +154,7 @@ def run(args) -> int:
                     stopping = True
             time.sleep(0.1)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs)
     return code
 
 
@@ -117,4 +165,7 @@ def main(argv: list[str] | None = None) -> int:
             print("quadsitl: --count must be at least 1", file=sys.stderr)
             return 2
         return run(args)
+    if args.command == "fly":
+        from quadsitl.fly import fly   # here: it pulls in the ground-station side
+        return fly(args)
     return 2

@@ -1,0 +1,459 @@
+"""``quadsitl fly MISSION_FILE``: a headless scripted mission on a freshly started stack.
+
+1. Check everything that can be checked alone first — the mission file (a bad field names its
+   item), the airframe, the instance's UDP ports — and start nothing if any is wrong.
+2. Start the autopilot and the simulator as ``quadsitl run`` does (``quadsitl.cli``), with a
+   fresh parameter/mission store unless ``--storage-dir`` says otherwise.
+3. Connect as a ground station on ``udpout:127.0.0.1:18570+I`` and fly the file with
+   :mod:`gcs_scripts.fly_mission` (the same code as the operator tool), while listening to the
+   simulator's control link (UDP 127.0.0.1:14600+I) for ground truth and touchdown speeds.
+4. Stop both processes (SIGINT, their clean stop) and, with ``--report DIR``, write
+   ``DIR/summary.json`` and the processes' logs ``DIR/autopilot.log``, ``DIR/simulator.log``.
+
+summary.json (SI units; "truth" = the simulator's ground truth, "estimate" = what the vehicle
+reported in GLOBAL_POSITION_INT):
+
+- ``mission_file``, ``items``, ``completed``, ``exit_code``, ``result`` (the reason);
+- the run's settings (speed, instance, airframe, home, wind, seed, params);
+- ``wall_duration_s`` (the whole command), ``flight_wall_duration_s`` and
+  ``flight_sim_duration_s`` (arming to the end), ``sim_time_end_s``;
+- ``reached``: one entry per MISSION_ITEM_REACHED in order — seq, command, simulated time and,
+  for items with a place, the vehicle's distance from it at that moment (horizontal, vertical,
+  3-D; truth and estimate); ``max_distance_at_reached_m`` the largest of those;
+- ``touchdown``: count, last and maximum touchdown speed (the simulator's TD_CNT, TD_SPD,
+  TD_MAX);
+- ``final_position`` (estimate, and truth as lat/lon/alt), ``statustexts``, ``processes``
+  (exit codes).
+
+No plots here (issue #6).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from bisect import bisect_left
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs_scripts import fly_mission
+from gcs_scripts.link import Link, LinkError, command_long, connect
+from gcs_scripts.mission_file import MissionFileError, read_mission_file
+from gcs_scripts.mission_plan import AMSL_FRAMES, RELATIVE_ALT_FRAMES, command_name
+from gcs_scripts.progress import Position, StatusOutput, horizontal_distance_m
+from quadsitl import mission_item as mi
+from quadsitl.airframe import AirframeError, load_airframe
+from quadsitl.cli import start_vehicle, stop_processes
+from quadsitl.cliargs import parse_triple
+from quadsitl.geodesy import LocalTangentPlane
+from quadsitl.mavlink_udp import MavlinkUdp
+
+PROG = "quadsitl fly"
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)   # the simulator's default (PX4 SITL's Zurich)
+STARTUP_TIMEOUT_S = 60.0       # first HEARTBEAT after starting the processes (wall)
+POSITION_RATE_HZ = 25.0        # GLOBAL_POSITION_INT on our link: the estimate at each reach
+TRUTH_RATE_HZ = 50.0           # the simulator's ground truth on its control link
+TRUTH_MATCH_S = 0.1            # truth sample at most this far from the time asked for
+PLACE_COMMANDS = (mi.NAV_WAYPOINT, mi.NAV_TAKEOFF, mi.NAV_LAND, mi.NAV_LOITER_TIME,
+                  mi.NAV_LOITER_UNLIM, mi.NAV_LOITER_TURNS)
+
+
+class FlyError(Exception):
+    def __init__(self, message: str, code: int = fly_mission.EXIT_FAILED):
+        super().__init__(message)
+        self.code = code
+
+
+# ---- the simulator's control link ------------------------------------------------------------
+class SimControl:
+    """Ground truth (LOCAL_POSITION_NED, relative to the resting start) and NAMED_VALUE_FLOAT
+    status from the simulator's control link. It sends to whoever spoke last: we say hello."""
+
+    def __init__(self, instance: int):
+        self.link = MavlinkUdp("udpout", "127.0.0.1", 14600 + instance, 254, 190)
+        self.truth: list[tuple[int, float, float, float]] = []   # (time_boot_ms, n, e, d)
+        self.values: dict[str, float] = {}
+        self.values_ms = -1
+        self._hello_at = 0.0
+
+    def hello(self) -> None:
+        self.link.send(mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 0))
+
+    def set_param(self, name: str, value: float) -> None:
+        self.link.send(mavlink2.MAVLink_param_set_message(
+            1, 1, name.encode(), value, mavlink2.MAV_PARAM_TYPE_REAL32))
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        if now - self._hello_at >= 1.0:
+            self._hello_at = now
+            self.hello()
+        for m in self.link.receive():
+            t = m.get_type()
+            if t == "LOCAL_POSITION_NED":
+                if not self.truth or m.time_boot_ms > self.truth[-1][0]:
+                    self.truth.append((m.time_boot_ms, m.x, m.y, m.z))
+            elif t == "NAMED_VALUE_FLOAT":
+                name = m.name.rstrip("\x00") if isinstance(m.name, str) else ""
+                self.values[name] = m.value
+                self.values_ms = max(self.values_ms, m.time_boot_ms)
+
+    def wait_values_after(self, time_boot_ms: int, timeout_s: float) -> bool:
+        """Wait for a status report from at least ``time_boot_ms`` (one per simulated s)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.poll()
+            if self.values_ms >= time_boot_ms and "TD_MAX" in self.values:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def truth_at(self, time_boot_ms: int) -> tuple[float, float, float] | None:
+        """Truth NED interpolated at ``time_boot_ms``, or None if no sample is near."""
+        tr = self.truth
+        if not tr:
+            return None
+        k = bisect_left(tr, (time_boot_ms,))
+        if 0 < k < len(tr):
+            (t0, *a), (t1, *b) = tr[k - 1], tr[k]
+            if t1 - t0 <= 2000 * TRUTH_MATCH_S:
+                w = (time_boot_ms - t0) / (t1 - t0)
+                return tuple(x + w * (y - x) for x, y in zip(a, b))
+        near = min((tr[j] for j in (k - 1, k) if 0 <= j < len(tr)),
+                   key=lambda s: abs(s[0] - time_boot_ms))
+        return tuple(near[1:]) if abs(near[0] - time_boot_ms) <= 1000 * TRUTH_MATCH_S else None
+
+    def close(self) -> None:
+        self.link.close()
+
+
+# ---- recording the flight ----------------------------------------------------------------------
+class Recorder(fly_mission.FlightObserver):
+    """Keeps the control link read during the flight and gives up if a process dies."""
+
+    def __init__(self, control: SimControl, procs: list[subprocess.Popen], logs: dict):
+        self.control, self.procs, self.logs = control, procs, logs
+        self.reached: list[tuple[int, Position | None]] = []
+
+    def poll(self) -> None:
+        self.control.poll()
+
+    def on_reached(self, seq, telemetry) -> None:
+        self.reached.append((seq, telemetry.position))
+
+    def abort_reason(self) -> str | None:
+        return process_died(self.procs, self.logs)
+
+
+def process_died(procs, logs) -> str | None:
+    for name, p in zip(("autopilot", "simulator"), procs):
+        if p.poll() is not None:
+            where = f" (see {logs[name]})" if logs.get(name) else ""
+            return f"the {name} exited with code {p.returncode}{where}"
+    return None
+
+
+def target_ned(item: mi.MissionItem, ltp: LocalTangentPlane, home_alt_m: float
+               ) -> tuple[float | None, float | None, float | None]:
+    """Where ``item`` sends the vehicle in the truth frame (NED from the resting start, which
+    is the simulator's home); None for an axis it does not fix."""
+    if item.command not in PLACE_COMMANDS:
+        return None, None, None
+    if item.command == mi.NAV_LAND:
+        d = 0.0
+    elif item.frame in RELATIVE_ALT_FRAMES:
+        d = -item.z
+    elif item.frame in AMSL_FRAMES:
+        d = -(item.z - home_alt_m)
+    else:
+        d = None
+    if item.command == mi.NAV_TAKEOFF or (item.x == 0 and item.y == 0):
+        return None, None, d
+    n, e, _ = ltp.ned_from_geodetic(item.x / 1e7, item.y / 1e7, home_alt_m)
+    return n, e, d
+
+
+def _distances(dn, de, dd) -> dict:
+    out = {}
+    if dn is not None:
+        out["horizontal_m"] = math.hypot(dn, de)
+    if dd is not None:
+        out["vertical_m"] = abs(dd)
+    out["distance_m"] = math.sqrt(sum(v * v for v in (dn, de, dd) if v is not None))
+    return out
+
+
+def reached_entries(plan, recorder: Recorder, control: SimControl, ltp, home_alt_m) -> list:
+    entries = []
+    for seq, pos in recorder.reached:
+        item = plan.mission[seq] if 0 <= seq < len(plan.mission) else None
+        entry = {"seq": seq, "command": command_name(item.command) if item else None}
+        if pos is not None:
+            entry["sim_time_s"] = pos.time_boot_ms / 1000.0
+        if item is not None and item.command in PLACE_COMMANDS:
+            n, e, d = target_ned(item, ltp, home_alt_m)
+            if pos is not None:
+                truth = control.truth_at(pos.time_boot_ms)
+                if truth is not None and (n is not None or d is not None):
+                    entry["truth"] = _distances(
+                        None if n is None else truth[0] - n, None if e is None else truth[1] - e,
+                        None if d is None else truth[2] - d)
+                entry["estimate"] = estimate_distances(item, pos)
+        entries.append(entry)
+    return entries
+
+
+def estimate_distances(item: mi.MissionItem, pos: Position) -> dict:
+    if item.command == mi.NAV_LAND:
+        dz = pos.rel_alt_m
+    elif item.frame in RELATIVE_ALT_FRAMES:
+        dz = pos.rel_alt_m - item.z
+    elif item.frame in AMSL_FRAMES:
+        dz = pos.alt_amsl_m - item.z
+    else:
+        dz = None
+    if item.command == mi.NAV_TAKEOFF or (item.x == 0 and item.y == 0):
+        return _distances(None, None, dz)
+    dh = horizontal_distance_m(pos.lat_deg, pos.lon_deg, item.x / 1e7, item.y / 1e7)
+    return _distances(dh, 0.0, dz)
+
+
+def _max_distance(entries, key: str) -> float | None:
+    values = [e[key]["distance_m"] for e in entries if key in e]
+    return max(values) if values else None
+
+
+# ---- checks before starting anything ---------------------------------------------------------
+def _port_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def check_before_start(args):
+    """The mission plan, or FlyError(code 2) for anything wrong that needs no process."""
+    try:
+        plan = read_mission_file(args.mission_file)
+    except MissionFileError as exc:
+        raise FlyError(str(exc), fly_mission.EXIT_BAD_INPUT) from None
+    if not plan.mission:
+        raise FlyError(f"{args.mission_file}: no mission items to fly",
+                       fly_mission.EXIT_BAD_INPUT)
+    if not args.timeout > 0:
+        raise FlyError("--timeout must be > 0", fly_mission.EXIT_BAD_INPUT)
+    if not 0 <= args.instance <= 65535 - 18570:
+        raise FlyError(f"--instance must be 0..{65535 - 18570}", fly_mission.EXIT_BAD_INPUT)
+    try:
+        load_airframe(args.airframe)
+    except (AirframeError, OSError) as exc:
+        raise FlyError(f"airframe: {exc}", fly_mission.EXIT_BAD_INPUT) from None
+    i = args.instance
+    busy = [f"{base + i} ({what})" for base, what in (
+        (4560, "simulator link"), (18570, "GCS link"), (14580, "API link"),
+        (14600, "simulator control link")) if not _port_free(base + i)]
+    if busy:
+        raise FlyError(f"instance {i}: UDP port {', '.join(busy)} on 127.0.0.1 is in use "
+                       "(another vehicle running?); choose another --instance",
+                       fly_mission.EXIT_BAD_INPUT)
+    return plan
+
+
+def _connect(instance: int, procs, logs, timeout_s: float) -> Link:
+    url = f"udpout:127.0.0.1:{18570 + instance}"
+    end = time.monotonic() + timeout_s
+    while True:
+        why = process_died(procs, logs)
+        if why:
+            raise FlyError(f"start-up failed: {why}")
+        try:
+            return connect(url, timeout_s=1.0, target_system=1 + instance)
+        except LinkError as exc:
+            if time.monotonic() >= end:
+                raise FlyError(f"start-up failed: {exc}") from None
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+# ---- the command ----------------------------------------------------------------------------
+def fly(args) -> int:
+    started = time.monotonic()
+    try:
+        plan = check_before_start(args)
+        home = parse_triple(args.home) if args.home else DEFAULT_HOME
+        if args.report:
+            os.makedirs(args.report, exist_ok=True)
+    except FlyError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return exc.code
+    except OSError as exc:
+        print(f"{PROG}: error: cannot create report directory {args.report}: {exc.strerror}",
+              file=sys.stderr)
+        return fly_mission.EXIT_BAD_INPUT
+
+    temp_storage = None
+    if args.storage_dir is None:
+        temp_storage = args.storage_dir = tempfile.mkdtemp(prefix="quadsitl-fly-")
+    logs: dict[str, str] = {}
+    files = {}
+    if args.report:
+        for name in ("autopilot", "simulator"):
+            logs[name] = os.path.join(args.report, f"{name}.log")
+            files[name] = open(logs[name], "w", encoding="utf-8")
+        extra = ((), (f"--param=SIM_TRUTH_RATE={TRUTH_RATE_HZ:g}",))
+    else:
+        extra = (("--quiet",), ("--quiet", f"--param=SIM_TRUTH_RATE={TRUTH_RATE_HZ:g}"))
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    procs: list[subprocess.Popen] = []
+    link = control = recorder = None
+    result = None
+    code, reason = fly_mission.EXIT_FAILED, ""
+    proc_codes: list[int] = []
+    try:
+        try:
+            procs = start_vehicle(args, args.instance, ap_out=files.get("autopilot"),
+                                  sim_out=files.get("simulator"), ap_extra=extra[0],
+                                  sim_extra=extra[1])
+            print(f"{PROG}: started autopilot and simulator, instance {args.instance}, speed "
+                  f"{args.speed}", flush=True)
+            control = SimControl(args.instance)
+            control.hello()
+            link = _connect(args.instance, procs, logs,
+                            min(STARTUP_TIMEOUT_S, args.timeout))
+            try:   # the estimate at each reach to within 1/25 s (PX4 streams it at 5 Hz)
+                command_long(link, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+                             [mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                              1e6 / POSITION_RATE_HZ])
+            except LinkError:
+                pass
+            recorder = Recorder(control, procs, logs)
+            remaining = args.timeout - (time.monotonic() - started)
+            if remaining <= 0:
+                raise FlyError(f"timed out after {args.timeout:g} s during start-up",
+                               fly_mission.EXIT_TIMEOUT)
+            result = fly_mission.fly(link, plan, StatusOutput(), timeout_s=remaining,
+                                     rtl_at_end=args.rtl_at_end, observer=recorder)
+            code, reason = result.code, result.reason
+            if result.end_boot_ms is not None:
+                control.wait_values_after(result.end_boot_ms, 3.0)
+        except FlyError as exc:
+            code, reason = exc.code, str(exc)
+        except KeyboardInterrupt:
+            code, reason = fly_mission.EXIT_INTERRUPTED, "interrupted"
+        finally:
+            if link is not None:
+                link.close()
+            proc_codes = stop_processes(procs)
+            if control is not None:
+                control.poll()
+                control.close()
+            for f in files.values():
+                f.close()
+            if temp_storage is not None:
+                shutil.rmtree(temp_storage, ignore_errors=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    wall_s = time.monotonic() - started
+    unclean = [f"{n} exited with {c}" for n, c in zip(("autopilot", "simulator"), proc_codes)
+               if c not in (0, -signal.SIGINT)]
+    if unclean:
+        print(f"{PROG}: warning: {'; '.join(unclean)}" + (
+            f" (logs in {args.report})" if args.report else ""), file=sys.stderr)
+
+    if args.report:
+        summary = build_summary(args, plan, home, result, recorder, control, code, reason,
+                                wall_s, proc_codes)
+        path = os.path.join(args.report, "summary.json")
+        try:
+            with open(path, "w", encoding="utf-8") as f:
+                json.dump(summary, f, indent=2, allow_nan=False)
+                f.write("\n")
+        except OSError as exc:
+            print(f"{PROG}: error: cannot write {path}: {exc.strerror}", file=sys.stderr)
+            return code or fly_mission.EXIT_FAILED
+    if code == fly_mission.EXIT_OK:
+        print(f"{PROG}: {args.mission_file}: mission completed in {wall_s:.1f} s wall"
+              + (f"; summary in {os.path.join(args.report, 'summary.json')}" if args.report
+                 else ""), flush=True)
+    else:
+        print(f"{PROG}: error: {reason}", file=sys.stderr)
+    return code
+
+
+def _finite(v):
+    return v if v is None or math.isfinite(v) else None
+
+
+def build_summary(args, plan, home, result, recorder, control, code, reason, wall_s,
+                  proc_codes) -> dict:
+    ltp = LocalTangentPlane(*home)
+    entries = reached_entries(plan, recorder, control, ltp, home[2]) if recorder else []
+    s = {
+        "mission_file": os.path.abspath(args.mission_file),
+        "items": len(plan.mission),
+        "completed": code == fly_mission.EXIT_OK,
+        "exit_code": code,
+        "result": reason,
+        "settings": {"speed": args.speed, "instance": args.instance, "airframe": args.airframe,
+                     "home": list(home),
+                     "wind_ned_mps": list(parse_triple(args.wind)) if args.wind else None,
+                     "seed": args.seed, "params": list(args.param),
+                     "rtl_at_end": bool(args.rtl_at_end)},
+        "wall_duration_s": wall_s,
+        "flight_wall_duration_s": None,
+        "flight_sim_duration_s": None,
+        "sim_time_end_s": None,
+        "reached": entries,
+        "max_distance_at_reached_m": {"truth": _max_distance(entries, "truth"),
+                                      "estimate": _max_distance(entries, "estimate")},
+        "touchdown": None,
+        "final_position": None,
+        "statustexts": result.statustexts if result else [],
+        "processes": dict(zip(("autopilot", "simulator"), proc_codes)),
+    }
+    if result is not None:
+        if result.armed_wall_s is not None and result.end_wall_s is not None:
+            s["flight_wall_duration_s"] = result.end_wall_s - result.armed_wall_s
+        if result.end_boot_ms is not None:
+            s["sim_time_end_s"] = result.end_boot_ms / 1000.0
+            if result.armed_boot_ms is not None:
+                s["flight_sim_duration_s"] = (result.end_boot_ms - result.armed_boot_ms) / 1000.0
+        final = {}
+        if result.final_position is not None:
+            final["estimate"] = result.final_position.as_dict()
+        if control is not None and control.truth:
+            _, n, e, d = control.truth[-1]
+            lat, lon, alt = ltp.geodetic_from_ned(n, e, d)
+            final["truth"] = {"lat_deg": lat, "lon_deg": lon, "alt_amsl_m": alt,
+                              "ned_from_start_m": [n, e, d]}
+        s["final_position"] = final or None
+    if control is not None and "TD_MAX" in control.values:
+        v = control.values
+        s["touchdown"] = {"count": int(v.get("TD_CNT", 0)),
+                          "last_speed_mps": _finite(v.get("TD_SPD")),
+                          "last_vertical_speed_mps": _finite(v.get("TD_VZ")),
+                          "max_speed_mps": _finite(v.get("TD_MAX"))}
+    return _clean(s)
+
+
+def _clean(value):
+    """JSON has no NaN: an unknown number is null."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    return value

@@ -1,0 +1,122 @@
+"""MAVProxy, the real program driven by its command line, against the running vehicle:
+mode names, a parameter set and fetched, a .waypoints file loaded and flown in MISSION mode."""
+from __future__ import annotations
+
+import os
+import queue
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from autopilot.modes import FlightMode
+from tests.conftest import REPO, free_instance
+from tests.stack import Vehicle
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+
+class MavproxyConsole:
+    """mavproxy.py with its console on pipes: send a line, wait for output matching text."""
+
+    def __init__(self, port: int, home_dir: str):
+        exe = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable))
+        assert exe, "mavproxy.py is installed with the test extra"
+        env = dict(os.environ, HOME=home_dir)
+        self.proc = subprocess.Popen([sys.executable, exe, f"--master=udpout:127.0.0.1:{port}",
+                                      "--source-system=250"], cwd=home_dir, env=env,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, bufsize=1)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.transcript: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def send(self, command: str) -> None:
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, text: str, timeout_s: float = 30.0, also: str = "") -> str:
+        """The next output line containing ``text`` (and ``also``)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            self.transcript.append(line)
+            if text in line and also in line:
+                return line
+        raise AssertionError(f"MAVProxy never said {text!r}; it said: {self.transcript[-15:]}")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.send("exit")
+                self.proc.wait(5)
+            except (OSError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait()
+        self.proc.stdin.close()
+        self._reader.join(5)
+        self.proc.stdout.close()
+
+
+def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn, tmp_path):
+    i = free_instance()
+    spawn("-m", "autopilot", "--instance", str(i), "--quiet")
+    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet")
+    watcher = Vehicle(i)  # a second ground station on the same port, to judge the flight
+    mp = MavproxyConsole(18570 + i, str(tmp_path))
+    try:
+        mp.expect("online system", 60)
+        mp.expect("Received", 60, also="parameters")  # the parameter list has been fetched
+        mp.send("mode")
+        modes = mp.expect("Available modes", 10)
+        for name in ("MISSION", "RTL", "LAND", "LOITER", "POSCTL", "OFFBOARD", "TAKEOFF"):
+            assert name in modes
+        mark = len(watcher.log)
+        mp.send("param set MIS_TAKEOFF_ALT 6.5")
+        # The vehicle's PARAM_VALUE echo reaches every station on the link.
+        assert watcher.wait_message("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT",
+                                    since=mark).param_value == 6.5
+        mp.send("param fetch MIS_TAKEOFF_ALT")
+        mp.expect("MIS_TAKEOFF_ALT", 20)
+        mp.send("param show MIS_TAKEOFF_ALT")
+        shown = mp.expect("MIS_TAKEOFF_ALT", 10)
+        assert "6.5" in shown, mp.transcript[-10:]
+        mission = os.path.join(REPO, "mission_files", "seed001_square.waypoints")
+        mp.send(f"wp load {mission}")
+        mp.expect("Sent all", 60)
+        watcher.wait_prearm_ok()
+        mp.send("arm throttle")
+        watcher.wait(lambda: watcher.armed, 30, "armed by MAVProxy")
+        # MAVProxy 1.8.75's "mode MISSION" fails client-side for PX4 ("required argument is not
+        # a float": it passes pymavlink's PX4 mode tuple as a number); its generic command
+        # sender sends the same DO_SET_MODE PX4's mode mapping describes.
+        mp.send("long DO_SET_MODE 1 4 4")
+        watcher.wait(lambda: watcher.custom_mode == FlightMode.MISSION.custom_mode, 30,
+                     "MISSION mode set by MAVProxy")
+        reached = set()
+
+        def done():
+            for m in watcher.log:
+                if m.get_type() == "MISSION_ITEM_REACHED":
+                    reached.add(m.seq)
+            return not watcher.armed and watcher.truth and abs(watcher.truth_alt_m()) < 0.1
+
+        watcher.wait(done, 300, "the square flown, landed and disarmed")
+        total = watcher.wait_message("MISSION_CURRENT").total
+        assert total >= 6 and len(reached) >= total - 1
+        # The square's far corner (10 m north, 10 m east) was visited.
+        assert any(abs(n - 10) < 2.5 and abs(e - 10) < 2.5 for _, n, e, _ in watcher.truth)
+    finally:
+        mp.close()
+        watcher.close()

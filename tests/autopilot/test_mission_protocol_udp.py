@@ -1,0 +1,728 @@
+"""The MAVLink mission protocol against the running autopilot, over real loopback UDP.
+
+The ground station is plain pymavlink, implementing the GCS side of the protocol here: upload
+(MISSION_COUNT, answer each MISSION_REQUEST_INT with MISSION_ITEM_INT, the vehicle's final
+MISSION_ACK), download (MISSION_REQUEST_LIST, MISSION_REQUEST_INT per item, our MISSION_ACK),
+re-sending its last message when the vehicle is silent. Most tests run the autopilot alone
+(the mission protocol runs on wall-clock link timers, no simulated time needed); the
+MISSION_CURRENT stream needs the simulator too, since it is scheduled in simulated time.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import signal
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as MAV
+
+from quadsitl.mission_item import MissionItem
+from tests.conftest import Proc, free_instance
+from tests.lossy_proxy import LossyProxy
+
+pytestmark = pytest.mark.integration
+
+GCS_SYSID, GCS_COMPID = 255, 190
+OTHER_SYSID = 250                      # a second ground station on the same port
+LAT0, LON0 = 473977419, 85455938       # PX4's Zürich home, degrees × 1e7
+GRA = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+MIS = MAV.MAV_FRAME_MISSION
+NAN = float("nan")
+UINT16_MAX = 65535
+FENCE, RALLY = MAV.MAV_MISSION_TYPE_FENCE, MAV.MAV_MISSION_TYPE_RALLY
+
+
+def result_name(value: int) -> str:
+    entry = MAV.enums["MAV_MISSION_RESULT"].get(value)
+    return entry.name if entry else str(value)
+
+
+# ---- plans (every value exact in float32, the wire's type) --------------------------------------
+def rich_mission() -> list[MissionItem]:
+    """Every mission command the vehicle flies, once; a NaN yaw ("keep heading") included."""
+    return [
+        MissionItem(0, GRA, MAV.MAV_CMD_NAV_TAKEOFF, x=LAT0, y=LON0, z=15.0, param4=90.0),
+        MissionItem(1, MIS, MAV.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=5.0, param3=-1.0),
+        MissionItem(2, GRA, MAV.MAV_CMD_NAV_WAYPOINT, param1=2.0, param2=1.5, param4=NAN,
+                    x=LAT0 + 500, y=LON0 + 500, z=20.0),
+        MissionItem(3, MIS, MAV.MAV_CMD_CONDITION_YAW, param1=180.0, param2=30.0, param3=1.0),
+        MissionItem(4, MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_CMD_NAV_LOITER_TIME, param1=5.0,
+                    x=LAT0 + 900, y=LON0, z=500.0),
+        MissionItem(5, GRA, MAV.MAV_CMD_NAV_LOITER_TURNS, param1=2.0, param3=10.0, x=LAT0,
+                    y=LON0 + 900, z=20.0),
+        MissionItem(6, MIS, MAV.MAV_CMD_CONDITION_DELAY, param1=3.0),
+        MissionItem(7, MIS, MAV.MAV_CMD_NAV_DELAY, param1=4.0),
+        MissionItem(8, MIS, MAV.MAV_CMD_DO_JUMP, param1=2.0, param2=1.0),
+        MissionItem(9, MIS, MAV.MAV_CMD_DO_SET_HOME, param1=1.0),
+        MissionItem(10, GRA, MAV.MAV_CMD_NAV_LOITER_UNLIM, x=LAT0, y=LON0, z=20.0),
+        MissionItem(11, MIS, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH),
+        MissionItem(12, GRA, MAV.MAV_CMD_NAV_LAND, x=LAT0, y=LON0, z=0.0),
+    ]
+
+
+def survey(n: int, alt0: float = 10.0) -> list[MissionItem]:
+    return [MissionItem(i, GRA, MAV.MAV_CMD_NAV_WAYPOINT, x=LAT0 + 37 * i, y=LON0 - 11 * i,
+                        z=alt0 + (i % 9), param2=float(i % 3)) for i in range(n)]
+
+
+def fence_plan() -> list[MissionItem]:
+    """An inclusion square, an exclusion circle and a return point."""
+    d = 20000
+    corners = [(-d, -d), (-d, d), (d, d), (d, -d)]
+    items = [MissionItem(0, MAV.MAV_FRAME_GLOBAL_INT,
+                         MAV.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1=4.0,
+                         x=LAT0 + a, y=LON0 + b, mission_type=FENCE) for a, b in corners]
+    items.append(MissionItem(0, MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+                             param1=15.0, x=LAT0 - 5000, y=LON0, mission_type=FENCE))
+    items.append(MissionItem(0, MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_CMD_NAV_FENCE_RETURN_POINT,
+                             x=LAT0, y=LON0, z=30.0, mission_type=FENCE))
+    return [it.with_seq(i) for i, it in enumerate(items)]
+
+
+def rally_plan(n: int = 3) -> list[MissionItem]:
+    return [MissionItem(i, GRA, MAV.MAV_CMD_NAV_RALLY_POINT, x=LAT0 + 1000 * i,
+                        y=LON0 - 1000 * i, z=25.0, mission_type=RALLY) for i in range(n)]
+
+
+def key(item: MissionItem) -> tuple:
+    """An item as a comparable tuple: NaN equals NaN (it means "default" in several params)."""
+    return tuple("NaN" if isinstance(v, float) and math.isnan(v) else v
+                 for v in dataclasses.astuple(item))
+
+
+def keys(items) -> list[tuple]:
+    return [key(it) for it in items]
+
+
+def as_items(msgs) -> list[MissionItem]:
+    """What a download delivered, with the per-download "current" flag cleared."""
+    return [dataclasses.replace(MissionItem.from_message(m), current=0) for m in msgs]
+
+
+# ---- the ground station ------------------------------------------------------------------------
+class MissionGcs:
+    """A pymavlink ground station on ``udpout:127.0.0.1:port`` speaking the mission protocol to
+    vehicle ``target_sysid``. ``retry_s``: re-send the last message after this much silence."""
+
+    def __init__(self, port: int, target_sysid: int, sysid: int = GCS_SYSID,
+                 compid: int = GCS_COMPID, retry_s: float = 0.5):
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
+                                               source_component=compid, dialect="common")
+        self.sysid, self.compid, self.target_sysid = sysid, compid, target_sysid
+        self.retry_s = retry_s
+        self.log: list = []       # every message from the vehicle, in arrival order
+        self.resends = 0
+
+    def close(self) -> None:
+        self.conn.close()
+
+    @property
+    def texts(self) -> list[str]:
+        return [m.text for m in self.log if m.get_type() == "STATUSTEXT"]
+
+    def send(self, msg) -> None:
+        self.conn.mav.send(msg)
+
+    def hello(self) -> None:
+        self.conn.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def for_me(self, m) -> bool:
+        return (getattr(m, "target_system", None), getattr(m, "target_component", None)) == \
+            (self.sysid, self.compid)
+
+    def wait(self, predicate, timeout_s: float):
+        """The first message from the vehicle meeting ``predicate`` within ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            m = self.conn.recv_match(blocking=True, timeout=left)
+            if m is None or m.get_type() == "BAD_DATA":
+                continue
+            if m.get_srcSystem() != self.target_sysid:
+                continue
+            self.log.append(m)
+            if predicate(m):
+                return m
+
+    def wait_mission(self, types, mission_type: int | None, timeout_s: float, **fields):
+        """The next ``types`` message addressed to us (of ``mission_type``, matching
+        ``fields``)."""
+        types = (types,) if isinstance(types, str) else tuple(types)
+
+        def match(m):
+            return (m.get_type() in types and self.for_me(m)
+                    and (mission_type is None or m.mission_type == mission_type)
+                    and all(getattr(m, k) == v for k, v in fields.items()))
+        return self.wait(match, timeout_s)
+
+    def text_seen(self, prefix: str, since: int = 0, timeout_s: float = 2.0) -> bool:
+        """Whether a STATUSTEXT starting with ``prefix`` came after index ``since`` of the log
+        (or comes within the timeout)."""
+        if any(m.get_type() == "STATUSTEXT" and m.text.startswith(prefix)
+               for m in self.log[since:]):
+            return True
+        return self.wait(lambda m: m.get_type() == "STATUSTEXT" and m.text.startswith(prefix),
+                         timeout_s) is not None
+
+    def drain(self, seconds: float) -> list:
+        """Everything that arrives in the next ``seconds``."""
+        start = len(self.log)
+        self.wait(lambda m: False, seconds)
+        return self.log[start:]
+
+    def connect(self, proc=None, timeout_s: float = 30.0) -> None:
+        """Say hello until the vehicle's heartbeat comes back."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.hello()
+            if self.wait(lambda m: m.get_type() == "HEARTBEAT", 0.3) is not None:
+                return
+            if proc is not None and proc.popen.poll() is not None:
+                raise AssertionError(f"autopilot exited: {proc.stop()}")
+        raise AssertionError("no heartbeat from the vehicle")
+
+    # ---- message builders, addressed to the vehicle's autopilot component -------------------
+    @property
+    def T(self) -> tuple[int, int]:
+        return (self.target_sysid, 1)
+
+    def count_msg(self, n: int, mission_type: int = 0):
+        return MAV.MAVLink_mission_count_message(*self.T, n, mission_type)
+
+    def item_msg(self, item: MissionItem):
+        return MAV.MAVLink_mission_item_int_message(*self.T, **item.to_message_fields())
+
+    def ack_msg(self, result: int = MAV.MAV_MISSION_ACCEPTED, mission_type: int = 0):
+        return MAV.MAVLink_mission_ack_message(*self.T, result, mission_type)
+
+    # ---- whole transactions ---------------------------------------------------------------------
+    def upload(self, items, mission_type: int = 0, timeout_s: float = 30.0,
+               count: int | None = None, restart_on_cancel: bool = True, pending=None):
+        """Upload ``items``; returns (the vehicle's MISSION_ACK, the seqs it requested, in
+        order). Re-sends the last message after ``retry_s`` of silence; starts over if the
+        vehicle cancels (OPERATION_CANCELLED), as QGroundControl does. ``pending``: carry on
+        an upload already begun, answering this MISSION_REQUEST_INT first (no MISSION_COUNT)."""
+        requests: list[int] = []
+        self.request_times: list[tuple[int, float]] = []
+        n = len(items) if count is None else count
+        last = self.count_msg(n, mission_type)
+        if pending is None:
+            self.send(last)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            m, pending = pending, None
+            if m is None:
+                m = self.wait_mission(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
+                                      mission_type, min(self.retry_s, deadline - time.monotonic()))
+            if m is None:
+                self.resends += 1
+                self.send(last)
+                continue
+            if m.get_type() == "MISSION_ACK":
+                if m.type == MAV.MAV_MISSION_OPERATION_CANCELLED and restart_on_cancel:
+                    last = self.count_msg(n, mission_type)
+                    self.send(last)
+                    continue
+                return m, requests
+            assert 0 <= m.seq < len(items), f"vehicle requested item {m.seq} of {n}"
+            requests.append(m.seq)
+            self.request_times.append((m.seq, time.monotonic()))
+            last = self.item_msg(items[m.seq])
+            self.send(last)
+        raise AssertionError(f"upload did not end in {timeout_s} s; requests {requests[-10:]}")
+
+    def upload_ok(self, items, mission_type: int = 0, **kw) -> None:
+        ack, _ = self.upload(items, mission_type, **kw)
+        assert ack.type == MAV.MAV_MISSION_ACCEPTED, (result_name(ack.type), self.texts[-3:])
+        assert ack.mission_type == mission_type
+
+    def download(self, mission_type: int = 0, legacy: bool = False, send_ack: bool = True,
+                 timeout_s: float = 30.0) -> list:
+        """The vehicle's list as the item messages it sent, in order. ``legacy``: ask with the
+        deprecated MISSION_REQUEST instead of MISSION_REQUEST_INT."""
+        deadline = time.monotonic() + timeout_s
+
+        def exchange(msg, types, **fields):
+            while time.monotonic() < deadline:
+                self.send(msg)
+                m = self.wait_mission(types, mission_type,
+                                      min(self.retry_s, deadline - time.monotonic()), **fields)
+                if m is not None:
+                    return m
+                self.resends += 1
+            raise AssertionError(f"download did not end in {timeout_s} s")
+
+        count = exchange(MAV.MAVLink_mission_request_list_message(*self.T, mission_type),
+                         "MISSION_COUNT")
+        got = []
+        request = (MAV.MAVLink_mission_request_message if legacy
+                   else MAV.MAVLink_mission_request_int_message)
+        for seq in range(count.count):
+            got.append(exchange(request(*self.T, seq, mission_type),
+                                ("MISSION_ITEM_INT", "MISSION_ITEM"), seq=seq))
+        if send_ack:
+            self.send(self.ack_msg(MAV.MAV_MISSION_ACCEPTED, mission_type))
+        return got
+
+    def download_items(self, mission_type: int = 0, **kw) -> list[MissionItem]:
+        return as_items(self.download(mission_type, **kw))
+
+
+# ---- fixtures ----------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Autopilot:
+    instance: int
+    proc: object
+    gcs: MissionGcs
+
+    @property
+    def sysid(self) -> int:
+        return 1 + self.instance
+
+    @property
+    def port(self) -> int:
+        return 18570 + self.instance
+
+    def station(self, sysid: int = OTHER_SYSID, compid: int = GCS_COMPID, **kw) -> MissionGcs:
+        g = MissionGcs(self.port, self.sysid, sysid, compid, **kw)
+        g.connect(self.proc)
+        return g
+
+
+@pytest.fixture
+def start_autopilot(spawn):
+    """``start_autopilot(*args, instance=None)``: an autopilot alone (no simulator) and a
+    connected ground station; everything is closed at the end."""
+    stations: list[MissionGcs] = []
+
+    def start(*args: str, instance: int | None = None, sim: bool = False) -> Autopilot:
+        i = free_instance() if instance is None else instance
+        proc = spawn("-m", "autopilot", "--instance", str(i), "--quiet", *args)
+        if sim:
+            spawn("-m", "simulator", "--instance", str(i), "--speed", "5", "--quiet")
+        gcs = MissionGcs(18570 + i, 1 + i)
+        stations.append(gcs)
+        gcs.connect(proc)
+        return Autopilot(i, proc, gcs)
+
+    yield start
+    for g in stations:
+        g.close()
+
+
+@pytest.fixture
+def ap(start_autopilot) -> Autopilot:
+    return start_autopilot()
+
+
+@pytest.fixture(scope="module")
+def shared_ap():
+    """One autopilot for tests that each begin by uploading their own plan and end with the
+    transfer over (the bad-item cases): saves a process start per case."""
+    i = free_instance()
+    proc = Proc(["-m", "autopilot", "--instance", str(i), "--quiet"])
+    gcs = MissionGcs(18570 + i, 1 + i)
+    try:
+        gcs.connect(proc)
+        yield Autopilot(i, proc, gcs)
+    finally:
+        gcs.close()
+        proc.stop()
+
+
+# ---- round trips -----------------------------------------------------------------------------
+def test_mission_fence_and_rally_lists_round_trip_item_for_item(ap):
+    plans = {0: rich_mission(), FENCE: fence_plan(), RALLY: rally_plan()}
+    for mission_type, items in plans.items():
+        ap.gcs.upload_ok(items, mission_type)
+    for mission_type, items in plans.items():
+        msgs = ap.gcs.download(mission_type)
+        assert all(m.get_type() == "MISSION_ITEM_INT" for m in msgs)
+        assert all((m.target_system, m.target_component) == (GCS_SYSID, GCS_COMPID)
+                   for m in msgs)
+        assert keys(as_items(msgs)) == keys(items), f"mission_type {mission_type}"
+    # The download flags the current mission item (0 after an upload), and nothing in the
+    # other lists.
+    assert [m.current for m in ap.gcs.download(0)] == [1] + [0] * 12
+    assert all(m.current == 0 for m in ap.gcs.download(FENCE) + ap.gcs.download(RALLY))
+
+
+def test_a_new_upload_replaces_the_whole_list(ap):
+    ap.gcs.upload_ok(survey(20))
+    ap.gcs.upload_ok(survey(4, alt0=50.0))
+    assert keys(ap.gcs.download_items()) == keys(survey(4, alt0=50.0))
+
+
+# ---- errors: precise result, previous list intact ----------------------------------------------
+def _bad(item: MissionItem, **changes) -> MissionItem:
+    return dataclasses.replace(item, **changes)
+
+
+BAD_ITEMS = {
+    # name: (replacement for item 3 of a 6-waypoint survey, expected MAV_MISSION_RESULT)
+    "frame_local_ned": (lambda it: _bad(it, frame=MAV.MAV_FRAME_LOCAL_NED),
+                        MAV.MAV_MISSION_UNSUPPORTED_FRAME),
+    "command_do_set_servo": (lambda it: _bad(it, frame=MIS, command=MAV.MAV_CMD_DO_SET_SERVO,
+                                             x=0, y=0, z=0.0),
+                             MAV.MAV_MISSION_UNSUPPORTED),
+    "latitude_91_deg": (lambda it: _bad(it, x=91 * 10**7), MAV.MAV_MISSION_INVALID_PARAM5_X),
+    "longitude_minus_181_deg": (lambda it: _bad(it, y=-181 * 10**7),
+                                MAV.MAV_MISSION_INVALID_PARAM6_Y),
+    "negative_hold_time": (lambda it: _bad(it, param1=-1.0), MAV.MAV_MISSION_INVALID_PARAM1),
+    "jump_past_the_end": (lambda it: MissionItem(it.seq, MIS, MAV.MAV_CMD_DO_JUMP, param1=6.0,
+                                                 param2=1.0),
+                          MAV.MAV_MISSION_INVALID_PARAM1),
+    "jump_to_itself": (lambda it: MissionItem(it.seq, MIS, MAV.MAV_CMD_DO_JUMP, param1=3.0,
+                                              param2=1.0),
+                       MAV.MAV_MISSION_INVALID_PARAM1),
+    "waypoint_altitude_nan": (lambda it: _bad(it, z=NAN), MAV.MAV_MISSION_INVALID_PARAM7),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_ITEMS))
+def test_bad_item_is_refused_with_its_precise_result_and_the_old_mission_kept(shared_ap,
+                                                                            case):
+    ap = shared_ap
+    ap.gcs.drain(0.05)  # nothing left over from the case before
+    make_bad, expected = BAD_ITEMS[case]
+    before = rich_mission()
+    ap.gcs.upload_ok(before)
+    bad = survey(6)
+    bad[3] = make_bad(bad[3])
+    mark = len(ap.gcs.log)
+    ack, requests = ap.gcs.upload(bad)
+    assert result_name(ack.type) == result_name(expected)
+    assert ack.mission_type == 0
+    # Refused at the bad item: nothing after it is asked for. (A request may come twice when
+    # a loaded machine delays our answer past the vehicle's 250 ms retry.)
+    assert sorted(set(requests)) == [0, 1, 2, 3] and requests[-1] == 3
+    assert ap.gcs.text_seen("Mission rejected", since=mark)  # the operator is told why
+    assert keys(ap.gcs.download_items()) == keys(before)
+
+
+def test_fence_polygon_missing_a_vertex_is_invalid_param1_after_the_last_item(ap):
+    ap.gcs.upload_ok(fence_plan(), FENCE)
+    broken = [it for it in fence_plan() if it.seq != 3]  # square declaring 4 vertices, 3 sent
+    broken = [it.with_seq(i) for i, it in enumerate(broken)]
+    ack, requests = ap.gcs.upload(broken, FENCE)
+    assert result_name(ack.type) == "MAV_MISSION_INVALID_PARAM1"
+    assert sorted(set(requests)) == list(range(len(broken)))  # a list check: all items taken
+    assert keys(ap.gcs.download_items(FENCE)) == keys(fence_plan())
+
+
+@pytest.mark.slow
+def test_capacity_is_2000_mission_items_and_one_more_is_no_space(ap):
+    full = survey(2000)
+    ap.gcs.upload_ok(full)
+    ack, requests = ap.gcs.upload(survey(2001))
+    assert result_name(ack.type) == "MAV_MISSION_NO_SPACE"
+    assert requests == []  # refused on MISSION_COUNT, before any item
+    ap.gcs.send(MAV.MAVLink_mission_request_list_message(*ap.gcs.T, 0))
+    count = ap.gcs.wait_mission("MISSION_COUNT", 0, 5.0)
+    assert count is not None and count.count == 2000
+    for seq in (0, 1234, 1999):  # spot checks: the full list is still the stored one
+        ap.gcs.send(MAV.MAVLink_mission_request_int_message(*ap.gcs.T, seq, 0))
+        m = ap.gcs.wait_mission("MISSION_ITEM_INT", 0, 5.0, seq=seq)
+        assert m is not None and key(as_items([m])[0]) == key(full[seq])
+    ap.gcs.send(ap.gcs.ack_msg())
+
+
+def test_too_many_fence_and_rally_points_are_no_space_and_the_lists_kept(ap):
+    ap.gcs.upload_ok(fence_plan(), FENCE)
+    ap.gcs.upload_ok(rally_plan(), RALLY)
+    for mission_type, capacity in ((FENCE, 256), (RALLY, 32)):
+        ack, requests = ap.gcs.upload([], mission_type, count=capacity + 1)
+        assert result_name(ack.type) == "MAV_MISSION_NO_SPACE" and requests == []
+        assert ack.mission_type == mission_type
+    assert keys(ap.gcs.download_items(FENCE)) == keys(fence_plan())
+    assert keys(ap.gcs.download_items(RALLY)) == keys(rally_plan())
+
+
+def test_out_of_order_item_is_dropped_and_the_expected_one_re_requested(ap):
+    items = survey(5)
+    g = ap.gcs
+    g.send(g.count_msg(5))
+    first = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0)
+    assert first is not None and first.seq == 0
+    # Answer with item 2 (and a wrong version of it): the vehicle must ask for 0 again at once,
+    # not wait for its 250 ms retry.
+    sent_at = time.monotonic()
+    g.send(g.item_msg(_bad(items[2], z=99.0)))
+    again = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0)
+    assert again is not None and again.seq == 0
+    assert time.monotonic() - sent_at < 0.2
+    ack, requests = g.upload(items, pending=again)  # the same upload carries on
+    assert ack.type == MAV.MAV_MISSION_ACCEPTED and requests == [0, 1, 2, 3, 4]
+    assert keys(g.download_items()) == keys(items)  # the stray item 2 left no trace
+
+
+def test_duplicated_items_are_ignored_and_each_item_is_asked_for_once(ap):
+    items = survey(8)
+    g = ap.gcs
+    g.send(g.count_msg(len(items)))
+    requests, acks = [], []
+    deadline = time.monotonic() + 10
+    while not acks and time.monotonic() < deadline:
+        m = g.wait_mission(("MISSION_REQUEST_INT", "MISSION_ACK"), 0, 2.0)
+        assert m is not None, f"vehicle silent after requests {requests}"
+        if m.get_type() == "MISSION_ACK":
+            acks.append(m)
+            break
+        requests.append((m.seq, time.monotonic()))
+        g.send(g.item_msg(items[m.seq]))
+        g.send(g.item_msg(items[m.seq]))  # every item twice, as a link that duplicates
+    assert [a.type for a in acks] == [MAV.MAV_MISSION_ACCEPTED]
+    seqs = [seq for seq, _ in requests]
+    assert sorted(set(seqs)) == list(range(len(items))) and seqs == sorted(seqs)
+    # A duplicate does not double the exchange: no request is answered twice at once. (The
+    # vehicle's own retry, 250 ms after a request, could repeat one on a loaded machine.)
+    repeats = [t1 - t0 for (s0, t0), (s1, t1) in zip(requests, requests[1:]) if s0 == s1]
+    assert all(dt > 0.2 for dt in repeats), repeats
+    # The duplicate of the last item arrives after the upload ended: it gets the same answer
+    # (the vehicle takes it for a GCS that lost our MISSION_ACK).
+    late = g.wait_mission("MISSION_ACK", 0, 1.0)
+    assert late is not None and late.type == MAV.MAV_MISSION_ACCEPTED
+    assert keys(g.download_items()) == keys(items)
+
+
+def test_second_ground_station_is_denied_while_an_upload_is_in_progress(ap):
+    before = rich_mission()
+    ap.gcs.upload_ok(before)
+    other = ap.station(sysid=OTHER_SYSID)
+    try:
+        new = survey(5)
+        g = ap.gcs
+        g.send(g.count_msg(len(new)))
+        r = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0, seq=0)
+        assert r is not None
+        g.send(g.item_msg(new[0]))
+        next_request = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0, seq=1)
+        assert next_request is not None
+        # Mid-upload, the second station tries to upload, and to clear: both DENIED, to it.
+        other.send(other.count_msg(3))
+        denied = other.wait_mission("MISSION_ACK", 0, 5.0)
+        assert denied is not None and result_name(denied.type) == "MAV_MISSION_DENIED"
+        other.send(MAV.MAVLink_mission_clear_all_message(*other.T, 0))
+        denied = other.wait_mission("MISSION_ACK", 0, 5.0)
+        assert denied is not None and result_name(denied.type) == "MAV_MISSION_DENIED"
+        assert other.wait_mission("MISSION_REQUEST_INT", 0, 0.3) is None  # never asked
+        # Downloads are never blocked: the second station still reads the old mission.
+        assert keys(other.download_items()) == keys(before)
+        # The first upload was not disturbed: it carries on from item 1 and completes.
+        ack, requests = g.upload(new, pending=next_request)
+        assert ack.type == MAV.MAV_MISSION_ACCEPTED and requests[0] == 1 and 0 not in requests
+        assert keys(g.download_items()) == keys(new)
+        # Once it is over, the second station may upload.
+        other.upload_ok(survey(3, alt0=40.0))
+        assert keys(g.download_items()) == keys(survey(3, alt0=40.0))
+    finally:
+        other.close()
+
+
+def test_lost_final_upload_ack_is_answered_again_and_the_next_transactions_work(ap):
+    items = survey(6)
+    g = ap.gcs
+    g.send(g.count_msg(len(items)))
+    for seq in range(len(items)):
+        r = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0, seq=seq)
+        assert r is not None
+        g.send(g.item_msg(items[seq]))
+    assert g.wait_mission("MISSION_ACK", 0, 5.0) is not None  # ... which we "lose":
+    time.sleep(0.6)  # the GCS's timeout, then it re-sends its last item
+    g.send(g.item_msg(items[-1]))
+    again = g.wait_mission("MISSION_ACK", 0, 5.0)
+    assert again is not None and again.type == MAV.MAV_MISSION_ACCEPTED
+    assert keys(g.download_items()) == keys(items)
+    g.upload_ok(rich_mission())
+    assert keys(g.download_items()) == keys(rich_mission())
+
+
+def test_download_without_the_final_ack_leaves_the_vehicle_ready_for_an_upload(ap):
+    g = ap.gcs
+    g.upload_ok(survey(4))
+    assert keys(g.download_items(send_ack=False)) == keys(survey(4))
+    g.upload_ok(rich_mission())  # at once: no lingering download session gets in the way
+    assert keys(g.download_items(send_ack=False)) == keys(rich_mission())
+    g.upload_ok(fence_plan(), FENCE)
+    assert keys(g.download_items(FENCE)) == keys(fence_plan())
+
+
+def test_clear_all_empties_one_list_or_all_of_them(ap):
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    g.upload_ok(fence_plan(), FENCE)
+    g.upload_ok(rally_plan(), RALLY)
+    g.send(MAV.MAVLink_mission_clear_all_message(*g.T, 0))
+    ack = g.wait_mission("MISSION_ACK", 0, 5.0)
+    assert ack is not None and ack.type == MAV.MAV_MISSION_ACCEPTED
+    assert g.download(0) == []
+    assert keys(g.download_items(FENCE)) == keys(fence_plan())  # the others untouched
+    assert keys(g.download_items(RALLY)) == keys(rally_plan())
+    g.send(MAV.MAVLink_mission_clear_all_message(*g.T, MAV.MAV_MISSION_TYPE_ALL))
+    ack = g.wait_mission("MISSION_ACK", MAV.MAV_MISSION_TYPE_ALL, 5.0)
+    assert ack is not None and ack.type == MAV.MAV_MISSION_ACCEPTED
+    assert [len(g.download(t)) for t in (0, FENCE, RALLY)] == [0, 0, 0]
+
+
+def test_set_current_is_answered_with_mission_current_and_shows_in_the_download(ap):
+    g = ap.gcs
+    items = rich_mission()
+    g.upload_ok(items)
+    g.send(MAV.MAVLink_mission_set_current_message(*g.T, 4))
+    cur = g.wait(lambda m: m.get_type() == "MISSION_CURRENT", 5.0)
+    assert cur is not None and (cur.seq, cur.total) == (4, len(items))
+    assert [m.current for m in g.download(0)] == [0, 0, 0, 0, 1] + [0] * 8
+    # Out of range: refused with a STATUSTEXT (the spec), the current item stays.
+    g.send(MAV.MAVLink_mission_set_current_message(*g.T, len(items)))
+    text = g.wait(lambda m: m.get_type() == "STATUSTEXT", 5.0)
+    assert text is not None and "current" in text.text.lower()
+    assert not any(m.get_type() == "MISSION_CURRENT" and m.seq == len(items) for m in g.log)
+    assert [m.current for m in g.download(0)] == [0, 0, 0, 0, 1] + [0] * 8
+
+
+def test_legacy_mission_request_is_answered_with_mission_item_int(ap):
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    msgs = g.download(0, legacy=True)
+    assert [m.get_type() for m in msgs] == ["MISSION_ITEM_INT"] * len(rich_mission())
+    assert not any(m.get_type() == "MISSION_ITEM" for m in g.log)
+    assert keys(as_items(msgs)) == keys(rich_mission())
+
+
+# ---- a lossy link ------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_100_items_upload_and_download_through_a_link_dropping_30_percent_each_way(ap):
+    items = survey(100)
+    with LossyProxy(("127.0.0.1", ap.port), drop=0.3, seed=2024) as proxy:
+        # The GCS re-sends after 100 ms of silence (loopback's round trip is well under 1 ms,
+        # the spec's 250 ms would only make the test longer); the vehicle re-requests after
+        # its own 250 ms.
+        g = MissionGcs(proxy.port, ap.sysid, compid=191, retry_s=0.1)
+        try:
+            g.connect(ap.proc)
+            ack, requests = g.upload(items, timeout_s=60.0)
+            assert ack.type == MAV.MAV_MISSION_ACCEPTED, result_name(ack.type)
+            assert set(requests) == set(range(100))
+            g.retry_s = 0.05  # downloads are GCS-driven: only our own timer recovers a loss
+            got = g.download_items(timeout_s=60.0)
+        finally:
+            g.close()
+        up, down = proxy.stats.up, proxy.stats.down
+    assert keys(got) == keys(items)
+    assert keys(ap.gcs.download_items()) == keys(items)  # and on a clean link too
+    # The link really was that bad, both ways, and the GCS had to retry.
+    assert 0.2 < up.drop_rate < 0.4 and 0.2 < down.drop_rate < 0.4, (up, down)
+    assert up.received > 300 and down.received > 300
+    assert g.resends > 0
+
+
+# ---- persistence -------------------------------------------------------------------------------
+def test_lists_persist_across_an_autopilot_restart(start_autopilot, tmp_path):
+    storage = str(tmp_path / "state")
+    plans = {0: rich_mission(), FENCE: fence_plan(), RALLY: rally_plan()}
+    first = start_autopilot("--storage-dir", storage)
+    for mission_type, items in plans.items():
+        first.gcs.upload_ok(items, mission_type)
+    rc, out = first.proc.stop(signal.SIGTERM)
+    assert rc == 0, out
+    second = start_autopilot("--storage-dir", storage, instance=first.instance)
+    for mission_type, items in plans.items():
+        assert keys(second.gcs.download_items(mission_type)) == keys(items), mission_type
+
+
+CORRUPT_FILES = {
+    "truncated_json": '{"format": "quadsitl-mission-list", "format_version": 1, "items": [',
+    "not_json": "\x00\x01garbage\ufffd",
+    "wrong_shape": json.dumps({"format": "quadsitl-mission-list", "format_version": 1,
+                               "mission_type": 0, "items": [{"seq": 0}]}),
+    "latitude_out_of_range": json.dumps({
+        "format": "quadsitl-mission-list", "format_version": 1, "mission_type": 0,
+        "current_seq": 0,
+        "items": [{"seq": 0, "frame": 6, "command": 16, "current": 0, "autocontinue": 1,
+                   "param1": 0.0, "param2": 0.0, "param3": 0.0, "param4": 0.0,
+                   "x": 95 * 10**7, "y": LON0, "z": 10.0, "mission_type": 0}]}),
+}
+
+
+@pytest.mark.parametrize("content", list(CORRUPT_FILES))
+def test_corrupt_mission_file_starts_with_an_empty_mission_and_is_replaced_by_an_upload(
+        start_autopilot, tmp_path, content):
+    storage = tmp_path / "state"
+    storage.mkdir()
+    (storage / "mission.json").write_text(CORRUPT_FILES[content], encoding="utf-8")
+    ap = start_autopilot("--storage-dir", str(storage))
+    assert ap.proc.popen.poll() is None  # still running
+    assert ap.gcs.download(0) == []
+    ap.gcs.upload_ok(survey(3))
+    rc, out = ap.proc.stop(signal.SIGTERM)
+    assert rc == 0
+    assert "mission.json" in out  # the bad file was named on stderr
+    again = start_autopilot("--storage-dir", str(storage), instance=ap.instance)
+    assert keys(again.gcs.download_items()) == keys(survey(3))
+
+
+# ---- MISSION_CURRENT stream (simulated time) ---------------------------------------------------
+def stream_window(g: MissionGcs, sim_seconds: float, wall_timeout_s: float = 60.0):
+    """MISSION_CURRENT messages streamed over ``sim_seconds`` of simulated time, timed by the
+    ATTITUDE stream's time_boot_ms (15 Hz): (sim time of arrival, message) pairs."""
+    g.hello()
+    start_ms, now_ms, out = None, None, []
+    deadline = time.monotonic() + wall_timeout_s
+    last_hello = time.monotonic()
+    while time.monotonic() < deadline:
+        if time.monotonic() - last_hello > 1.0:
+            g.hello()
+            last_hello = time.monotonic()
+        m = g.wait(lambda m: m.get_type() in ("ATTITUDE", "MISSION_CURRENT"), 1.0)
+        if m is None:
+            continue
+        if m.get_type() == "ATTITUDE":
+            now_ms = m.time_boot_ms
+            if start_ms is None:
+                start_ms = now_ms
+            if now_ms - start_ms >= sim_seconds * 1000:
+                return out
+        elif start_ms is not None:
+            out.append((now_ms * 1e-3, m))
+    raise AssertionError(f"{sim_seconds} s of simulated time did not pass")
+
+
+def test_mission_current_is_streamed_at_1hz_of_sim_time_with_the_item_count(start_autopilot):
+    ap = start_autopilot(sim=True)
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    window = stream_window(g, 8.0)
+    assert 7 <= len(window) <= 9, [t for t, _ in window]
+    assert all(m.total == len(rich_mission()) and m.seq == 0 for _, m in window)
+    assert all(m.mission_state == MAV.MISSION_STATE_NOT_STARTED for _, m in window)
+    g.upload_ok(survey(3))
+    window = stream_window(g, 3.0)
+    assert window and all(m.total == 3 for _, m in window)
+
+
+def test_streamed_mission_current_follows_mission_set_current(start_autopilot):
+    ap = start_autopilot(sim=True)
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    g.send(MAV.MAVLink_mission_set_current_message(*g.T, 4))
+    reply = g.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 4, 5.0)
+    assert reply is not None
+    window = stream_window(g, 3.0)
+    assert window
+    # Every MISSION_CURRENT after the change names item 4, and they agree with each other.
+    assert [(m.seq, m.total) for _, m in window] == [(4, 13)] * len(window)
+    assert {m.mission_state for _, m in window} == {reply.mission_state}
+
+
+def test_streamed_mission_current_without_a_mission_says_no_mission(start_autopilot):
+    ap = start_autopilot(sim=True)
+    window = stream_window(ap.gcs, 3.0)
+    assert window
+    # MISSION_CURRENT.total: "0: Not supported, UINT16_MAX if no mission is present".
+    assert all(m.mission_state == MAV.MISSION_STATE_NO_MISSION for _, m in window)
+    assert all(m.total == UINT16_MAX for _, m in window), [m.total for _, m in window]

@@ -1,0 +1,203 @@
+"""The lossy proxy the link tests rely on: it forwards both ways, and drops, duplicates and
+reorders at the rates it is given (and counts exactly what it did)."""
+from __future__ import annotations
+
+import socket
+import struct
+import time
+
+import pytest
+
+from tests.lossy_proxy import LossyProxy
+
+N = 2000          # datagrams per rate measurement
+BATCH = 50        # sent before draining, so no socket buffer ever overflows on loopback
+
+
+def udp_socket() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.settimeout(0.0)
+    return s
+
+
+def drain(sock: socket.socket, out: list, until, timeout_s: float = 5.0) -> None:
+    """Receive into ``out`` (payload, sender) pairs until ``until()`` or the timeout."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            out.append(sock.recvfrom(65535))
+            continue
+        except BlockingIOError:
+            pass
+        if until():
+            return
+        time.sleep(0.001)
+
+
+def binomial_bounds(n: int, p: float, sigmas: float = 4.0) -> tuple[float, float]:
+    sd = (n * p * (1 - p)) ** 0.5
+    return n * p - sigmas * sd, n * p + sigmas * sd
+
+
+@pytest.fixture
+def target():
+    s = udp_socket()
+    yield s
+    s.close()
+
+
+@pytest.fixture
+def client():
+    s = udp_socket()
+    yield s
+    s.close()
+
+
+def send_up(proxy: LossyProxy, client, target, n: int) -> list[bytes]:
+    """``n`` numbered datagrams client → proxy → target; what the target received, in order."""
+    got: list = []
+    for start in range(0, n, BATCH):
+        for seq in range(start, min(start + BATCH, n)):
+            client.sendto(struct.pack("<I", seq) + b"x" * 20, proxy.address)
+        sent = min(start + BATCH, n)
+        # Done when the proxy has decided on every datagram and the target holds what it sent.
+        drain(target, got, lambda: proxy.stats.up.received == sent and proxy.held == 0
+              and len(got) == proxy.stats.up.forwarded)
+    return [d for d, _ in got]
+
+
+def test_forwards_client_datagrams_to_the_target_and_answers_back_to_the_client(client,
+                                                                                target):
+    with LossyProxy(target.getsockname()) as proxy:
+        client.sendto(b"hello", proxy.address)
+        got: list = []
+        drain(target, got, lambda: got)
+        assert [d for d, _ in got] == [b"hello"]
+        upstream = got[0][1]
+        assert upstream != client.getsockname()  # the target sees the proxy, not the client
+        target.sendto(b"hi back", upstream)
+        back: list = []
+        drain(client, back, lambda: back)
+        assert back == [(b"hi back", proxy.address)]  # from the proxy's listening port
+        assert proxy.clients == [client.getsockname()]
+
+
+def test_each_client_gets_its_own_upstream_socket_and_only_its_own_answers(target):
+    a, b = udp_socket(), udp_socket()
+    try:
+        with LossyProxy(target.getsockname()) as proxy:
+            a.sendto(b"from a", proxy.address)
+            b.sendto(b"from b", proxy.address)
+            got: list = []
+            drain(target, got, lambda: len(got) == 2)
+            by_payload = dict(got)
+            assert set(by_payload) == {b"from a", b"from b"}
+            assert by_payload[b"from a"] != by_payload[b"from b"]
+            target.sendto(b"to a", by_payload[b"from a"])
+            target.sendto(b"to b", by_payload[b"from b"])
+            got_a: list = []
+            got_b: list = []
+            drain(a, got_a, lambda: got_a)
+            drain(b, got_b, lambda: got_b)
+            time.sleep(0.05)
+            drain(a, got_a, lambda: True, 0.05)
+            drain(b, got_b, lambda: True, 0.05)
+            assert [d for d, _ in got_a] == [b"to a"]
+            assert [d for d, _ in got_b] == [b"to b"]
+    finally:
+        a.close()
+        b.close()
+
+
+def test_drops_upstream_datagrams_at_the_given_rate_and_counts_each_drop(client, target):
+    with LossyProxy(target.getsockname(), drop=0.3, seed=1) as proxy:
+        got = send_up(proxy, client, target, N)
+        st = proxy.stats.up
+    assert st.received == N
+    assert st.dropped + len(got) == N  # every datagram either arrived or was counted dropped
+    lo, hi = binomial_bounds(N, 0.3)
+    assert lo <= st.dropped <= hi, st.dropped
+    seqs = [struct.unpack("<I", d[:4])[0] for d in got]
+    assert seqs == sorted(set(seqs))  # nothing duplicated or reordered when not asked
+
+
+def test_drops_downstream_datagrams_at_the_given_rate(client, target):
+    with LossyProxy(target.getsockname(), drop_up=0.0, drop_down=0.3, seed=2) as proxy:
+        client.sendto(b"open", proxy.address)
+        first: list = []
+        drain(target, first, lambda: first)
+        upstream = first[0][1]
+        back: list = []
+        for start in range(0, N, BATCH):
+            for seq in range(start, min(start + BATCH, N)):
+                target.sendto(struct.pack("<I", seq), upstream)
+            sent = min(start + BATCH, N)
+            drain(client, back, lambda: proxy.stats.down.received == sent
+                  and len(back) == proxy.stats.down.forwarded)
+        st = proxy.stats.down
+    assert proxy.stats.up.dropped == 0
+    assert st.received == N and st.dropped + len(back) == N
+    lo, hi = binomial_bounds(N, 0.3)
+    assert lo <= st.dropped <= hi, st.dropped
+
+
+def test_same_seed_drops_the_same_datagrams(client, target):
+    patterns = []
+    for _ in range(2):
+        with LossyProxy(target.getsockname(), drop=0.3, seed=42) as proxy:
+            got = send_up(proxy, client, target, 300)
+        patterns.append([struct.unpack("<I", d[:4])[0] for d in got])
+    assert patterns[0] == patterns[1]
+    with LossyProxy(target.getsockname(), drop=0.3, seed=43) as proxy:
+        other = [struct.unpack("<I", d[:4])[0] for d in send_up(proxy, client, target, 300)]
+    assert other != patterns[0]
+
+
+def test_duplicates_at_the_given_rate_with_identical_payloads(client, target):
+    with LossyProxy(target.getsockname(), duplicate=0.2, seed=3) as proxy:
+        got = send_up(proxy, client, target, N)
+        st = proxy.stats.up
+    assert st.dropped == 0
+    assert len(got) == N + st.duplicated
+    lo, hi = binomial_bounds(N, 0.2)
+    assert lo <= st.duplicated <= hi, st.duplicated
+    counts: dict[bytes, int] = {}
+    for d in got:
+        counts[d] = counts.get(d, 0) + 1
+    assert len(counts) == N  # every datagram arrived, none altered
+    assert sum(c - 1 for c in counts.values()) == st.duplicated
+    assert max(counts.values()) == 2
+
+
+def test_reorders_a_fraction_by_swapping_neighbours_and_loses_nothing(client, target):
+    with LossyProxy(target.getsockname(), reorder=0.1, seed=4) as proxy:
+        got = send_up(proxy, client, target, N)
+        st = proxy.stats.up
+    seqs = [struct.unpack("<I", d[:4])[0] for d in got]
+    assert sorted(seqs) == list(range(N))  # all there, once each
+    inversions = sum(1 for a, b in zip(seqs, seqs[1:]) if b < a)
+    # Each held datagram goes right after its successor: one swap of neighbours each, except
+    # a batch's last datagram, which the hold timer releases in place (nothing follows it).
+    assert 0 < inversions <= st.reordered <= inversions + N // BATCH
+    assert all(a - b == 1 for a, b in zip(seqs, seqs[1:]) if b < a)
+    lo, hi = binomial_bounds(N, 0.1 * 0.9)  # held only when nothing is held already
+    assert 0.5 * lo <= st.reordered <= 1.5 * hi
+
+
+def test_a_held_datagram_is_released_after_the_hold_time_when_nothing_follows(client, target):
+    with LossyProxy(target.getsockname(), reorder=1.0, reorder_hold_s=0.05) as proxy:
+        t0 = time.monotonic()
+        client.sendto(b"lonely", proxy.address)
+        got: list = []
+        drain(target, got, lambda: got, 2.0)
+        waited = time.monotonic() - t0
+    assert [d for d, _ in got] == [b"lonely"]
+    assert 0.04 <= waited < 1.0
+
+
+def test_rejects_probabilities_outside_0_1_and_non_loopback_targets():
+    with pytest.raises(ValueError):
+        LossyProxy(("127.0.0.1", 9), drop=1.5)
+    with pytest.raises(ValueError):
+        LossyProxy(("10.0.0.1", 9))
