@@ -114,7 +114,7 @@ class Commander:
             why = f"Switching to {mode.name} is not supported yet"
             self._event(why)
             return Outcome(Result.DENIED, why)
-        if mode in (FlightMode.TAKEOFF, FlightMode.RTL) and not self.armed:
+        if mode in (FlightMode.TAKEOFF, FlightMode.RTL, FlightMode.LAND) and not self.armed:
             return Outcome(Result.TEMPORARILY_REJECTED, f"{mode.name} denied: disarmed")
         if not self.health.position_ok and mode != FlightMode.LAND:
             # Landing needs no horizontal position; PX4 lands on a degraded estimate too.

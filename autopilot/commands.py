@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import telemetry
+from autopilot import standard_modes, telemetry
 from autopilot.commander import Outcome, Result
 from autopilot.modes import FlightMode
 from autopilot.streams import MSG_IDS
@@ -21,6 +21,9 @@ from autopilot.streams import MSG_IDS
 if TYPE_CHECKING:
     from autopilot.node import AutopilotNode
 
+MAV_CMD_DO_SET_STANDARD_MODE = 262        # development dialect
+MAVLINK_MSG_ID_AVAILABLE_MODES = 435
+MAVLINK_MSG_ID_CURRENT_MODE = 436
 DUPLICATE_WINDOW_S = 3.0  # wall time: a link timer, like the sender's retry timer
 FORCE_MAGIC = 21196.0     # ARM_DISARM param2 that forces (PX4, ArduPilot)
 PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # reported as PX4 v1.15.0 release
@@ -36,6 +39,7 @@ class CommandHandler:
             mavlink2.MAV_CMD_NAV_LAND: self._nav_land,
             mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda m, p, link: self._mode(FlightMode.RTL),
             mavlink2.MAV_CMD_DO_SET_MODE: self._do_set_mode,
+            MAV_CMD_DO_SET_STANDARD_MODE: self._do_set_standard_mode,
             mavlink2.MAV_CMD_MISSION_START: self._mission_start,
             mavlink2.MAV_CMD_DO_REPOSITION: self._do_reposition,
             mavlink2.MAV_CMD_DO_CHANGE_SPEED: self._do_change_speed,
@@ -122,6 +126,14 @@ class CommandHandler:
             return self.node.takeoff(float("nan"))
         return self._mode(mode)
 
+    def _do_set_standard_mode(self, m, p, link) -> Outcome:
+        mode = standard_modes.BY_STANDARD.get(int(p[0]))
+        if mode is None:
+            return Outcome(Result.UNSUPPORTED, f"Standard mode {int(p[0])} not available")
+        if mode == FlightMode.TAKEOFF:
+            return self.node.takeoff(float("nan"))
+        return self._mode(mode)
+
     def _mission_start(self, m, p, link) -> Outcome:
         return self.node.switch_mode(FlightMode.MISSION, first_item=int(p[0]))
 
@@ -190,6 +202,14 @@ class CommandHandler:
 
     def _request_message(self, m, p, link) -> Outcome:
         msg_id = int(p[0])
+        if msg_id == MAVLINK_MSG_ID_AVAILABLE_MODES:
+            msgs = standard_modes.available_modes_messages(int(p[1]))
+            if not msgs:
+                return Outcome(Result.DENIED, f"No mode with index {int(p[1])}")
+            return Outcome(Result.ACCEPTED, follow_up=tuple(msgs))
+        if msg_id == MAVLINK_MSG_ID_CURRENT_MODE:
+            return Outcome(Result.ACCEPTED, follow_up=(
+                standard_modes.current_mode_message(self.node.commander.mode),))
         msg = self.node.one_off_message(msg_id)
         if msg is None:
             if msg_id in MSG_IDS.values():

@@ -19,7 +19,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
-from autopilot import telemetry
+from autopilot import standard_modes, telemetry
 from autopilot.commands import PX4_VERSION, CommandHandler
 from autopilot.mission import MissionProtocol, MissionStore, MissionStoreError
 from autopilot.mission_executor import MissionExecutor
@@ -133,8 +133,9 @@ class AutopilotNode:
         self._converged_until_us = -1
         self._next_health_us = 0
         self._cascade_status = None
-        self._current_seq = 0
         self._next_mission_current_us = 0
+        self._reported_mode = None
+        self._last_sensor_wall = -1e9
         self.mission_store = MissionStore(directory=cfg.storage_dir)
         if cfg.storage_dir is not None:
             try:
@@ -328,12 +329,15 @@ class AutopilotNode:
         for seq in ex.take_reached():
             for link in (self.gcs, self.api):
                 link.queue(mavlink2.MAVLink_mission_item_reached_message(seq))
+            if ex.index < len(self.mission_items):
+                self.mission_store.set_current(ex.index)  # pause/resume continues from here
             self._send_mission_current()
         if ex.wants_rtl:
             ex.wants_rtl = False
             self.commander.mode = FlightMode.RTL
             self.statustext("Mission: returning to launch")
         elif ex.finished and self.commander.armed:
+            self.mission_store.set_current(0)  # flying it again starts from the top
             if self.land_detector.landed:
                 self.commander.disarm(True, reason="mission complete, landed")
             else:
@@ -344,7 +348,8 @@ class AutopilotNode:
     def _send_mission_current(self) -> None:
         ex = self.navigator.mission
         total = len(self.mission_items)
-        seq = ex.index if ex is not None else 0
+        seq = ex.index if ex is not None and self.commander.mode == FlightMode.MISSION \
+            else self.mission_store.current_seq
         if total == 0:
             state = mavlink2.MISSION_STATE_NO_MISSION
         elif ex is not None and ex.finished:
@@ -410,9 +415,13 @@ class AutopilotNode:
             imu=imu_t, **extra)
 
     def _emit_telemetry(self) -> None:
-        if self.time_us >= self._next_mission_current_us:
+        mode = self.commander.mode
+        if self.time_us >= self._next_mission_current_us or mode != self._reported_mode:
             self._next_mission_current_us = self.time_us + 1_000_000
+            self._reported_mode = mode
             self._send_mission_current()
+            for link in (self.gcs, self.api):
+                link.queue(standard_modes.current_mode_message(mode))
         snap = None
         for stream in self.streams:
             if stream.any_due(self.time_us):
@@ -486,8 +495,7 @@ class AutopilotNode:
         if out.result == Result.ACCEPTED and (mode != before or first_item is not None):
             if mode == FlightMode.MISSION:
                 ex = self.navigator.mission
-                resume = ex.index if (ex is not None and ex.items == self.mission_items
-                                      and not ex.finished) else self._current_seq
+                resume = self.mission_store.current_seq
                 ex = MissionExecutor(self.mission_items, self.store.nav, self._item_ned)
                 self.navigator.enter(mode, self.state, mission=ex,
                                      mission_index=first_item if first_item is not None
@@ -511,7 +519,6 @@ class AutopilotNode:
         items = list(self.mission_store.items(mi.MISSION_TYPE_MISSION))
         if items != self.mission_items:
             self.mission_items = items
-            self._current_seq = self.mission_store.current_seq
             if self.navigator.mission is not None and self.commander.mode != FlightMode.MISSION:
                 self.navigator.mission = None  # a new plan starts from its current item
 
@@ -554,6 +561,7 @@ class AutopilotNode:
         for m in msgs:
             t = m.get_type()
             if t == "HIL_SENSOR":
+                self._last_sensor_wall = time.monotonic()  # link timer
                 self._on_sensor(m)
             elif t == "HIL_GPS":
                 self._on_gps(m)
@@ -599,10 +607,11 @@ class AutopilotNode:
                 for link, msg in self.mission_protocol.tick(time.monotonic()):
                     link.queue(msg)
                     link.flush()
-                if not ready and timeout > 0.0 and time.monotonic() - last_hello > 1.0:
+                now = time.monotonic()
+                if now - last_hello > 1.0 and now - self._last_sensor_wall > 1.0:
                     # No simulated time is passing (simulator absent or waiting): keep the
                     # links alive on wall time — a link timer, and the udpout first word.
-                    last_hello = time.monotonic()
+                    last_hello = now
                     for link in (self.sim, self.gcs, self.api):
                         link.send(telemetry.heartbeat(self.snapshot()))
         finally:

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs_scripts import mission_client
-from gcs_scripts.link import Link, LinkError, command_long, connect, result_name
+from gcs_scripts.link import Link, LinkError, command_long, connect
 from gcs_scripts.mission_file import MissionFileError, MissionPlan, read_mission_file
 from gcs_scripts.mission_plan import (AMSL_FRAMES, MISSION_TYPE_NAMES, RELATIVE_ALT_FRAMES,
                                       command_name, is_positional)
@@ -151,6 +151,7 @@ class MissionFlight:
         self.result = FlightResult(False, EXIT_FAILED, "", self.n)
         self._text_mark = 0
         self._prearm_late = False      # we asked to arm without the pre-arm checks passing
+        self._done = False             # the mission has completed
 
     # ---- receiving ----------------------------------------------------------------------
     def _receive(self, timeout_s: float, handle=None) -> None:
@@ -213,6 +214,12 @@ class MissionFlight:
         seq = self._current_seq()
         if phase:
             parts.append(phase)
+        elif self._done:
+            text = "mission complete"
+            if t.home is not None and t.position is not None:
+                d = horizontal_distance_m(t.position.lat_deg, t.position.lon_deg, *t.home[:2])
+                text += f", home {fmt_m(d)} m away"
+            parts.append(text)
         elif seq is not None and self.n:
             seq = min(seq, self.n - 1)
             item = self.items[seq]
@@ -334,6 +341,7 @@ class MissionFlight:
     def _mission_done(self, how: str, last_seq: int) -> None:
         f = self._f
         f["done"], f["done_at"], f["fresh"] = True, time.monotonic(), set()
+        self._done = True
         f["ended_landing"] = self.items[last_seq].command == mi.NAV_LAND
         self.out.event(f"mission complete ({how})")
 
@@ -384,8 +392,9 @@ class MissionFlight:
             # (the disarm after a final landing may be a heartbeat away).
             fresh = {"HEARTBEAT", "EXTENDED_SYS_STATE"} <= f["fresh"] or (
                 "HEARTBEAT" in f["fresh"] and time.monotonic() - f["done_at"] > 3.0)
+            coming_down = t.mode is not None and ("RTL" in t.mode or "LAND" in t.mode)
             if fresh and t.armed and t.on_ground is not True and not f["ended_landing"] \
-                    and not after_mission_acted:
+                    and not coming_down and not after_mission_acted:
                 after_mission_acted = True
                 if self.rtl_at_end:
                     self._return_to_launch()
@@ -449,8 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="S",
                    help=f"give up after S wall seconds (default {DEFAULT_TIMEOUT_S:g})")
     p.add_argument("--prearm-timeout", type=float, default=DEFAULT_PREARM_TIMEOUT_S,
-                   metavar="S", help="wait at most S for the pre-arm checks, then ask to arm "
-                                     f"anyway to hear why not (default {DEFAULT_PREARM_TIMEOUT_S:g})")
+                   metavar="S",
+                   help="wait at most S for the pre-arm checks, then ask to arm anyway to hear "
+                        f"why not (default {DEFAULT_PREARM_TIMEOUT_S:g})")
     p.add_argument("--rtl-at-end", action="store_true",
                    help="if the vehicle is still in the air when the mission ends, send it "
                         "home (RTL) and wait until it has landed and disarmed")

@@ -302,11 +302,10 @@ class StatusOutput:
         # A held-back status predates this event; the caller's next status() supersedes it.
         self._pending = None
         if self.tty:
+            # The status line gives way; the caller's next status() draws it again at once.
             self.stream.write("\r\x1b[K" + text + "\n")
-            if self._shown is not None:
-                self._draw(self._shown)
-            else:
-                self.stream.flush()
+            self.stream.flush()
+            self._shown, self._shown_at, self._line_open = None, -math.inf, False
         else:
             self.stream.write(text + "\n")
             self.stream.flush()

@@ -106,12 +106,14 @@ def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extr
     return procs
 
 
-def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0) -> list[int]:
-    """SIGINT (their clean stop) to every process still running, then their exit codes;
-    one that has not stopped after ``timeout_s`` is killed."""
+def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0,
+                   sig: int = signal.SIGINT) -> list[int]:
+    """``sig`` (SIGINT or SIGTERM: both are the processes' clean stop; SIGTERM also ends one
+    still starting up without a traceback) to every process still running, then their exit
+    codes; one that has not stopped after ``timeout_s`` is killed."""
     for p in procs:
         if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+            p.send_signal(sig)
     codes = []
     for p in procs:
         try:

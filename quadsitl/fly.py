@@ -1,7 +1,8 @@
 """``quadsitl fly MISSION_FILE``: a headless scripted mission on a freshly started stack.
 
 1. Check everything that can be checked alone first — the mission file (a bad field names its
-   item), the airframe, the instance's UDP ports — and start nothing if any is wrong.
+   item; a place more than 10 km from the simulated home is a mistake too), the options, the
+   airframe, the instance's UDP ports — and start nothing if any is wrong.
 2. Start the autopilot and the simulator as ``quadsitl run`` does (``quadsitl.cli``), with a
    fresh parameter/mission store unless ``--storage-dir`` says otherwise.
 3. Connect as a ground station on ``udpout:127.0.0.1:18570+I`` and fly the file with
@@ -29,6 +30,7 @@ No plots here (issue #6).
 """
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -51,7 +53,7 @@ from gcs_scripts.progress import Position, StatusOutput, horizontal_distance_m
 from quadsitl import mission_item as mi
 from quadsitl.airframe import AirframeError, load_airframe
 from quadsitl.cli import start_vehicle, stop_processes
-from quadsitl.cliargs import parse_triple
+from quadsitl.cliargs import parse_param, parse_triple
 from quadsitl.geodesy import LocalTangentPlane
 from quadsitl.mavlink_udp import MavlinkUdp
 
@@ -61,6 +63,7 @@ STARTUP_TIMEOUT_S = 60.0       # first HEARTBEAT after starting the processes (w
 POSITION_RATE_HZ = 25.0        # GLOBAL_POSITION_INT on our link: the estimate at each reach
 TRUTH_RATE_HZ = 50.0           # the simulator's ground truth on its control link
 TRUTH_MATCH_S = 0.1            # truth sample at most this far from the time asked for
+MAX_RANGE_M = 10_000.0         # a place farther from home than this is a planning mistake
 PLACE_COMMANDS = (mi.NAV_WAYPOINT, mi.NAV_TAKEOFF, mi.NAV_LAND, mi.NAV_LOITER_TIME,
                   mi.NAV_LOITER_UNLIM, mi.NAV_LOITER_TURNS)
 
@@ -250,6 +253,22 @@ def check_before_start(args):
     if not plan.mission:
         raise FlyError(f"{args.mission_file}: no mission items to fly",
                        fly_mission.EXIT_BAD_INPUT)
+    for text in args.param:
+        try:
+            parse_param(text)
+        except argparse.ArgumentTypeError as exc:
+            raise FlyError(f"--param: {exc}", fly_mission.EXIT_BAD_INPUT) from None
+    home = parse_triple(args.home) if args.home else DEFAULT_HOME
+    for k, item in enumerate(plan.mission):
+        if item.command in PLACE_COMMANDS and item.frame in mi.GLOBAL_FRAMES \
+                and not (item.x == 0 and item.y == 0):
+            d = horizontal_distance_m(home[0], home[1], item.x / 1e7, item.y / 1e7)
+            if d > MAX_RANGE_M:
+                raise FlyError(f"{args.mission_file}: mission item {k} is {d / 1000:.1f} km from "
+                               f"the simulated home {home[0]:g},{home[1]:g} (more than "
+                               f"{MAX_RANGE_M / 1000:g} km): planned for another place? "
+                               "(--home moves the simulated vehicle)",
+                               fly_mission.EXIT_BAD_INPUT)
     if not args.timeout > 0:
         raise FlyError("--timeout must be > 0", fly_mission.EXIT_BAD_INPUT)
     if not 0 <= args.instance <= 65535 - 18570:
@@ -321,6 +340,7 @@ def fly(args) -> int:
     result = None
     code, reason = fly_mission.EXIT_FAILED, ""
     proc_codes: list[int] = []
+    running: list[bool] = []
     try:
         try:
             procs = start_vehicle(args, args.instance, ap_out=files.get("autopilot"),
@@ -355,7 +375,8 @@ def fly(args) -> int:
         finally:
             if link is not None:
                 link.close()
-            proc_codes = stop_processes(procs)
+            running = [p.poll() is None for p in procs]
+            proc_codes = stop_processes(procs, sig=signal.SIGTERM)
             if control is not None:
                 control.poll()
                 control.close()
@@ -366,8 +387,9 @@ def fly(args) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     wall_s = time.monotonic() - started
-    unclean = [f"{n} exited with {c}" for n, c in zip(("autopilot", "simulator"), proc_codes)
-               if c not in (0, -signal.SIGINT)]
+    # A process that died on its own is the reason already; one we stopped should say 0.
+    unclean = [f"the {n} exited with {c} when stopped"
+               for n, c, r in zip(("autopilot", "simulator"), proc_codes, running) if r and c != 0]
     if unclean:
         print(f"{PROG}: warning: {'; '.join(unclean)}" + (
             f" (logs in {args.report})" if args.report else ""), file=sys.stderr)

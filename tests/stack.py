@@ -20,7 +20,7 @@ class Vehicle:
         self.instance, self.sysid = instance, 1 + instance
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + instance}",
                                               source_system=255, source_component=190,
-                                              dialect="common")
+                                              dialect="development")
         self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + instance}",
                                               source_system=254, source_component=190,
                                               dialect="common")

@@ -13,6 +13,8 @@ import dataclasses
 import json
 import math
 import signal
+import socket
+import threading
 import time
 
 import pytest
@@ -176,11 +178,18 @@ class MissionGcs:
         return self.log[start:]
 
     def connect(self, proc=None, timeout_s: float = 30.0) -> None:
-        """Say hello until the vehicle's heartbeat comes back."""
+        """Say hello (HEARTBEAT, and a PING, which the vehicle answers at once) until the
+        vehicle answers. Not by waiting for its heartbeat alone: without a simulator the
+        autopilot heartbeats on wall time only while its sockets are quiet (see the last
+        test), and on a shared machine another vehicle's API stream may land on ours."""
         deadline = time.monotonic() + timeout_s
+        ping = 0
         while time.monotonic() < deadline:
             self.hello()
-            if self.wait(lambda m: m.get_type() == "HEARTBEAT", 0.3) is not None:
+            ping += 1
+            self.conn.mav.ping_send(int(time.time() * 1e6), ping, 0, 0)
+            if self.wait(lambda m: m.get_type() == "HEARTBEAT"
+                         or (m.get_type() == "PING" and self.for_me(m)), 0.3) is not None:
                 return
             if proc is not None and proc.popen.poll() is not None:
                 raise AssertionError(f"autopilot exited: {proc.stop()}")
@@ -594,6 +603,54 @@ def test_legacy_mission_request_is_answered_with_mission_item_int(ap):
     assert keys(as_items(msgs)) == keys(rich_mission())
 
 
+def test_upload_abandoned_by_a_silent_gcs_is_retried_then_cancelled_and_the_old_list_kept(ap):
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    new = survey(5)
+    g.send(g.count_msg(len(new)))
+    assert g.wait_mission("MISSION_REQUEST_INT", 0, 5.0, seq=0) is not None
+    g.send(g.item_msg(new[0]))
+    # Now silent: the vehicle re-asks for item 1 on its 250 ms timer, then gives up.
+    asked, ack = [], None
+    deadline = time.monotonic() + 15
+    while ack is None and time.monotonic() < deadline:
+        m = g.wait_mission(("MISSION_REQUEST_INT", "MISSION_ACK"), 0, 1.0)
+        if m is not None and m.get_type() == "MISSION_REQUEST_INT":
+            assert m.seq == 1
+            asked.append(time.monotonic())
+        elif m is not None:
+            ack = m
+    assert ack is not None and result_name(ack.type) == "MAV_MISSION_OPERATION_CANCELLED"
+    assert len(asked) >= 10  # patient: a bad radio link gets many chances
+    gaps = sorted(b - a for a, b in zip(asked, asked[1:]))
+    assert 0.15 < gaps[len(gaps) // 2] < 0.5  # re-sent at about the spec's 250 ms
+    # The GCS wakes up and sends item 1: told again that the upload is over.
+    g.send(g.item_msg(new[1]))
+    late = g.wait_mission("MISSION_ACK", 0, 5.0)
+    assert late is not None and result_name(late.type) == "MAV_MISSION_OPERATION_CANCELLED"
+    assert keys(g.download_items()) == keys(rich_mission())
+
+
+def test_download_of_an_item_past_the_end_is_invalid_sequence(ap):
+    g = ap.gcs
+    g.upload_ok(survey(3))
+    g.send(MAV.MAVLink_mission_request_list_message(*g.T, 0))
+    assert g.wait_mission("MISSION_COUNT", 0, 5.0, count=3) is not None
+    g.send(MAV.MAVLink_mission_request_int_message(*g.T, 3, 0))
+    ack = g.wait_mission(("MISSION_ACK", "MISSION_ITEM_INT"), 0, 5.0)
+    assert ack is not None and ack.get_type() == "MISSION_ACK"
+    assert result_name(ack.type) == "MAV_MISSION_INVALID_SEQUENCE"
+    assert keys(g.download_items()) == keys(survey(3))
+
+
+def test_mission_count_zero_clears_the_list_and_is_accepted(ap):
+    g = ap.gcs
+    g.upload_ok(survey(3))
+    ack, requests = g.upload([])
+    assert ack.type == MAV.MAV_MISSION_ACCEPTED and requests == []
+    assert g.download(0) == []
+
+
 # ---- a lossy link ------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_100_items_upload_and_download_through_a_link_dropping_30_percent_each_way(ap):
@@ -666,6 +723,38 @@ def test_corrupt_mission_file_starts_with_an_empty_mission_and_is_replaced_by_an
     assert keys(again.gcs.download_items()) == keys(survey(3))
 
 
+def test_list_that_cannot_be_persisted_is_refused_with_mission_error_and_the_old_one_kept(
+        start_autopilot, tmp_path):
+    storage = tmp_path / "state"
+    ap = start_autopilot("--storage-dir", str(storage))
+    ap.gcs.upload_ok(rich_mission())
+    # The storage directory turns into a file: nothing can be written there any more.
+    for f in storage.iterdir():
+        f.unlink()
+    storage.rmdir()
+    storage.write_text("not a directory", encoding="utf-8")
+    ack, requests = ap.gcs.upload(survey(4))
+    assert result_name(ack.type) == "MAV_MISSION_ERROR"
+    assert sorted(set(requests)) == [0, 1, 2, 3]
+    assert ap.gcs.text_seen("Mission not stored")
+    assert keys(ap.gcs.download_items()) == keys(rich_mission())  # memory follows the disk
+
+
+def test_accepted_mission_survives_a_restart_even_if_the_fence_file_is_corrupt(
+        start_autopilot, tmp_path):
+    """MISSION_ACK ACCEPTED with --storage-dir is a promise that the mission is stored. A
+    corrupt fence.json (not the mission's file) must not lose it at the next start."""
+    storage = tmp_path / "state"
+    storage.mkdir()
+    (storage / "fence.json").write_text("{ corrupt", encoding="utf-8")
+    ap = start_autopilot("--storage-dir", str(storage))
+    ap.gcs.upload_ok(rich_mission())
+    rc, _ = ap.proc.stop(signal.SIGTERM)
+    assert rc == 0
+    again = start_autopilot("--storage-dir", str(storage), instance=ap.instance)
+    assert keys(again.gcs.download_items()) == keys(rich_mission())
+
+
 # ---- MISSION_CURRENT stream (simulated time) ---------------------------------------------------
 def stream_window(g: MissionGcs, sim_seconds: float, wall_timeout_s: float = 60.0):
     """MISSION_CURRENT messages streamed over ``sim_seconds`` of simulated time, timed by the
@@ -714,9 +803,25 @@ def test_streamed_mission_current_follows_mission_set_current(start_autopilot):
     assert reply is not None
     window = stream_window(g, 3.0)
     assert window
-    # Every MISSION_CURRENT after the change names item 4, and they agree with each other.
+    # Every MISSION_CURRENT streamed after the change names item 4.
     assert [(m.seq, m.total) for _, m in window] == [(4, 13)] * len(window)
-    assert {m.mission_state for _, m in window} == {reply.mission_state}
+
+
+def test_mission_current_answering_set_current_agrees_with_the_stream(start_autopilot):
+    """Both are the vehicle's MISSION_CURRENT: a GCS must not see the mission state flip
+    between the reply and the 1 Hz stream around it."""
+    ap = start_autopilot(sim=True)
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    before = stream_window(g, 2.0)
+    g.send(MAV.MAVLink_mission_set_current_message(*g.T, 4))
+    reply = g.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 4, 5.0)
+    assert reply is not None
+    after = stream_window(g, 2.0)
+    assert before and after
+    streamed = {(m.total, m.mission_state, m.mission_mode) for _, m in before + after}
+    assert streamed == {(reply.total, reply.mission_state, reply.mission_mode)}, \
+        f"stream {streamed}, reply {(reply.total, reply.mission_state, reply.mission_mode)}"
 
 
 def test_streamed_mission_current_without_a_mission_says_no_mission(start_autopilot):
@@ -726,3 +831,61 @@ def test_streamed_mission_current_without_a_mission_says_no_mission(start_autopi
     # MISSION_CURRENT.total: "0: Not supported, UINT16_MAX if no mission is present".
     assert all(m.mission_state == MAV.MISSION_STATE_NO_MISSION for _, m in window)
     assert all(m.total == UINT16_MAX for _, m in window), [m.total for _, m in window]
+
+
+def test_mission_mode_starts_from_the_item_set_by_mission_set_current(start_autopilot):
+    """MISSION_SET_CURRENT: "Set the mission item with sequence number seq as the current
+    item"; the mission then runs from there (PX4: switching to mission mode continues at the
+    current item). Switched to mission mode on the ground, disarmed (allowed, as in PX4), the
+    vehicle's MISSION_CURRENT must name item 4."""
+    ap = start_autopilot(sim=True)
+    g = ap.gcs
+    g.upload_ok(rich_mission())
+    g.send(MAV.MAVLink_mission_set_current_message(*g.T, 4))
+    assert g.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 4, 5.0) is not None
+    deadline = time.monotonic() + 90
+    ack = None
+    while time.monotonic() < deadline:  # until the position is good enough for mission mode
+        g.hello()
+        mark = len(g.log)
+        g.conn.mav.command_long_send(ap.sysid, 1, MAV.MAV_CMD_DO_SET_MODE, 0,
+                                     MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 4, 0, 0, 0, 0)
+        ack = g.wait(lambda m: m.get_type() == "COMMAND_ACK"
+                     and m.command == MAV.MAV_CMD_DO_SET_MODE, 5.0)
+        if ack is not None and ack.result == MAV.MAV_RESULT_ACCEPTED:
+            break
+        g.wait(lambda m: False, 1.0)
+    assert ack is not None and ack.result == MAV.MAV_RESULT_ACCEPTED, g.texts[-3:]
+    first = g.wait(lambda m: m.get_type() == "MISSION_CURRENT", 5.0)
+    assert first is not None and g.log.index(first) >= mark
+    assert (first.seq, first.total) == (4, 13), (first.seq, first.total)
+
+
+# ---- found on the way ----------------------------------------------------------------------------
+def test_vehicle_without_simulator_keeps_heartbeating_while_a_peer_talks_fast(ap):
+    """Without simulated time the autopilot keeps its links alive with a wall-clock HEARTBEAT
+    (node.run: "keep the links alive on wall time"). It must not fall silent just because a
+    peer sends more often than the main loop's 50 ms select timeout."""
+    quiet = ap.gcs.drain(2.5)
+    assert sum(m.get_type() == "HEARTBEAT" for m in quiet) >= 2  # the baseline: ~1 Hz
+    # A second station on the same port sending a HEARTBEAT every 5 ms, from its own thread.
+    frame = MAV.MAVLink_heartbeat_message(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0,
+                                          0, 3).pack(MAV.MAVLink(None, OTHER_SYSID, 190))
+    stop = threading.Event()
+
+    def chatter():
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            while not stop.wait(0.005):
+                s.sendto(frame, ("127.0.0.1", ap.port))
+
+    thread = threading.Thread(target=chatter, daemon=True)
+    thread.start()
+    try:
+        ap.gcs.wait(lambda m: False, 0.5)  # settle
+        start = len(ap.gcs.log)
+        ap.gcs.wait(lambda m: False, 3.0)
+        beats = sum(m.get_type() == "HEARTBEAT" for m in ap.gcs.log[start:])
+    finally:
+        stop.set()
+        thread.join(2.0)
+    assert beats >= 2, f"{beats} HEARTBEAT in 3 s while a peer sent at 200 Hz"

@@ -165,3 +165,20 @@ def test_timesync_and_ping_are_answered(vehicle_factory):
     v.gcs.mav.ping_send(42, 7, 0, 0)
     ping = v.wait_message("PING")
     assert (ping.time_usec, ping.seq, ping.target_system) == (42, 7, 255)
+
+
+def test_standard_modes_are_listed_by_name_and_selectable(vehicle_factory):
+    from pymavlink.dialects.v20 import development as dev
+    v = vehicle_factory()
+    assert v.command(MAV.MAV_CMD_REQUEST_MESSAGE, 435, 0) == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: sum(m.get_type() == "AVAILABLE_MODES" for m in v.log[v.command_mark:]) >= 5,
+           10, "five AVAILABLE_MODES")
+    modes = [m for m in v.log[v.command_mark:] if m.get_type() == "AVAILABLE_MODES"]
+    names = {m.mode_name for m in modes}
+    assert names == {"Hold", "Takeoff", "Land", "Return", "Mission"}
+    assert all(m.number_modes == 5 for m in modes)
+    hold = next(m for m in modes if m.mode_name == "Hold")
+    assert hold.custom_mode == FlightMode.LOITER.custom_mode
+    # Selecting Land by its standard number while disarmed on the ground is refused.
+    assert v.command(262, dev.MAV_STANDARD_MODE_LAND) == MAV.MAV_RESULT_TEMPORARILY_REJECTED
+    assert v.command(262, dev.MAV_STANDARD_MODE_ORBIT) == MAV.MAV_RESULT_UNSUPPORTED
