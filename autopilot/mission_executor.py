@@ -86,7 +86,10 @@ class MissionExecutor:
                     self.index = int(item.param1)
                     continue
             elif c == mi.NAV_RETURN_TO_LAUNCH:
+                # The mission ends here; return-to-launch mode flies the rest (as PX4).
+                self.reached.append(item.seq)
                 self.wants_rtl = True
+                self.finished = True
                 return
             elif c in (mi.NAV_WAYPOINT, mi.NAV_TAKEOFF, mi.NAV_LAND, mi.NAV_LOITER_TIME,
                        mi.NAV_LOITER_UNLIM, mi.NAV_LOITER_TURNS):

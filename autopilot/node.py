@@ -136,6 +136,7 @@ class AutopilotNode:
         self._next_mission_current_us = 0
         self._reported_mode = None
         self._last_sensor_wall = -1e9
+        self._ekf_report: dict = {}
         self.mission_store = MissionStore(directory=cfg.storage_dir)
         if cfg.storage_dir is not None:
             try:
@@ -267,6 +268,7 @@ class AutopilotNode:
     def _update_health(self, out) -> None:
         """Sensor and estimator health for the pre-arm checks and SYS_STATUS, at 10 Hz."""
         ekf_status = self.ekf.status()
+        self._ekf_report = _estimator_report(ekf_status, out)
         # Convergence as a pre-arm check, with hold-off: a variance hovering at its threshold
         # must not make "ready to arm" flicker.
         if ekf_status.converged and self.ltp is not None:
@@ -334,8 +336,10 @@ class AutopilotNode:
             self._send_mission_current()
         if ex.wants_rtl:
             ex.wants_rtl = False
+            self.mission_store.set_current(0)
             self.commander.mode = FlightMode.RTL
-            self.statustext("Mission: returning to launch")
+            self.statustext("Mission finished: returning to launch")
+            self._send_mission_current()
         elif ex.finished and self.commander.armed:
             self.mission_store.set_current(0)  # flying it again starts from the top
             if self.land_detector.landed:
@@ -412,7 +416,7 @@ class AutopilotNode:
             lat, lon, alt, self.home, present, healthy, prearm_ok, v, a, pct, status,
             gps=gps, pos_sp_ned_m=sp.pos_ned_m, vel_sp_ned_mps=sp.vel_ned_mps,
             acc_sp_ned_mps2=sp.acc_ned_mps2, yaw_sp_rad=sp.yaw_rad, motor_cmd=self.motor_cmd,
-            imu=imu_t, **extra)
+            imu=imu_t, **self._ekf_report, **extra)
 
     def _emit_telemetry(self) -> None:
         mode = self.commander.mode
@@ -617,3 +621,28 @@ class AutopilotNode:
         finally:
             for link in (self.sim, self.gcs, self.api):
                 link.close()
+
+
+def _estimator_report(status, out) -> dict:
+    """ESTIMATOR_STATUS contents (flags, test ratios, accuracies) from the EKF's status."""
+    flags = 0
+    if status.attitude_converged:
+        flags |= mavlink2.ESTIMATOR_ATTITUDE
+    if status.velocity_converged:
+        flags |= mavlink2.ESTIMATOR_VELOCITY_HORIZ | mavlink2.ESTIMATOR_VELOCITY_VERT
+    if status.position_converged:
+        flags |= (mavlink2.ESTIMATOR_POS_HORIZ_REL | mavlink2.ESTIMATOR_POS_HORIZ_ABS
+                  | mavlink2.ESTIMATOR_POS_VERT_ABS | mavlink2.ESTIMATOR_PRED_POS_HORIZ_REL
+                  | mavlink2.ESTIMATOR_PRED_POS_HORIZ_ABS)
+    if not status.gps_aided:
+        flags |= mavlink2.ESTIMATOR_CONST_POS_MODE  # holding a fake position, as PX4 says
+    r = status.test_ratios
+
+    def ratio(v: float) -> float:
+        return 0.0 if math.isnan(v) else float(v)
+
+    std = out.pos_std_ned_m
+    return {"ekf_flags": flags,
+            "ekf_ratios": (ratio(max(r.gps_vel_h, r.gps_vel_v)), ratio(r.gps_pos_h),
+                           ratio(r.gps_pos_v), ratio(r.heading), 0.0),
+            "pos_std_h_m": float(max(std[0], std[1])), "pos_std_v_m": float(std[2])}

@@ -505,10 +505,15 @@ class Ekf:
 
     def _convergence(self, d: np.ndarray) -> tuple[bool, bool, bool]:
         """(attitude, velocity, position) converged: aligned, 1σ of every axis below its
-        threshold, and — for velocity and position — GPS aided."""
+        threshold, and — for velocity and position — GPS aided. Tilt and heading have their
+        own thresholds: a vehicle standing still slowly loses heading certainty between
+        magnetometer fusions, which must not un-converge it (PX4 likewise checks tilt tightly
+        and heading loosely before arming)."""
         p = self._params
         aided = self._aligned and self._gps_aided
-        return (self._aligned and float(d[ATT].max()) < p.conv_att_rad ** 2,
+        att = d[ATT]
+        return (self._aligned and max(float(att[0]), float(att[1])) < p.conv_att_rad ** 2
+                and float(att[2]) < p.conv_yaw_rad ** 2,
                 aided and float(d[VEL].max()) < p.conv_vel_mps ** 2,
                 aided and float(d[POS].max()) < p.conv_pos_m ** 2)
 

@@ -111,7 +111,9 @@ class EkfParams:
     align_time_s: float = param(
         "QS_EKF_ALIGN_T", 1.0, 0.1, 10.0, "s", "stationary IMU data averaged for ground alignment")
     conv_att_rad: float = param(
-        "QS_EKF_CNV_ATT", 0.02, 0.001, 1.0, "rad", "attitude converged when every axis 1σ < this")
+        "QS_EKF_CNV_ATT", 0.05, 0.001, 1.0, "rad", "tilt converged when roll and pitch 1σ < this")
+    conv_yaw_rad: float = param(
+        "QS_EKF_CNV_YAW", 0.15, 0.001, 1.0, "rad", "heading converged when its 1σ < this")
     conv_vel_mps: float = param(
         "QS_EKF_CNV_VEL", 0.3, 0.01, 10.0, "m/s", "velocity converged when every axis 1σ < this")
     conv_pos_m: float = param(
