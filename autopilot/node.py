@@ -350,22 +350,22 @@ class AutopilotNode:
             self._send_mission_current()
 
     def _send_mission_current(self) -> None:
+        """MISSION_CURRENT from the mission protocol, told the executor's state (so its own
+        answers to MISSION_SET_CURRENT say the same)."""
         ex = self.navigator.mission
-        total = len(self.mission_items)
-        seq = ex.index if ex is not None and self.commander.mode == FlightMode.MISSION \
-            else self.mission_store.current_seq
-        if total == 0:
-            state = mavlink2.MISSION_STATE_NO_MISSION
-        elif ex is not None and ex.finished:
+        flying_it = self.commander.mode == FlightMode.MISSION
+        if ex is not None and ex.finished:
             state = mavlink2.MISSION_STATE_COMPLETE
-        elif self.commander.mode == FlightMode.MISSION:
+        elif flying_it:
             state = mavlink2.MISSION_STATE_ACTIVE
         elif ex is not None and ex.index > 0:
             state = mavlink2.MISSION_STATE_PAUSED
         else:
             state = mavlink2.MISSION_STATE_NOT_STARTED
-        msg = mavlink2.MAVLink_mission_current_message(min(seq, max(total - 1, 0)), total, state,
-                                                       0)
+        mode = 1 if flying_it else (2 if state == mavlink2.MISSION_STATE_PAUSED else 0)
+        if flying_it and ex is not None and ex.index < len(self.mission_items):
+            self.mission_store.set_current(ex.index)
+        msg = self.mission_protocol.mission_current_message(state, mode)
         for link in (self.gcs, self.api):
             link.queue(msg)
 

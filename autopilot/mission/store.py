@@ -149,13 +149,15 @@ class MissionStore:
 
     def load(self, directory: str | os.PathLike | None = None) -> None:
         """Read every list from ``directory`` (default: the store's); a missing file is an empty
-        list. Any bad file raises MissionStoreError and leaves the store exactly as it was:
-        all three files are read and checked before anything is applied."""
+        list. Each list loads or not on its own: a bad fence file must not throw away a good
+        mission. Bad files are left unapplied (their list keeps what it had) and reported
+        together in one MissionStoreError after the good lists were applied."""
         directory = os.fspath(directory) if directory is not None else self.directory
         if directory is None:
             raise MissionStoreError("no directory to load from")
         loaded: dict[int, tuple[MissionItem, ...]] = {}
-        current = 0
+        errors: list[str] = []
+        current = None
         for t in MISSION_TYPES:
             path = os.path.join(directory, persistence.FILE_NAMES[t])
             try:
@@ -164,22 +166,27 @@ class MissionStore:
                     loaded[t] = ()
                     continue
                 items, cur = persistence.decode_list(doc, t, path)
-            except persistence.PersistenceError as exc:
-                raise MissionStoreError(str(exc)) from exc
-            verdict = validate_list(items, t)
-            if not verdict.ok:
-                raise MissionStoreError(f"{path}: {verdict.reason} (MAV_MISSION_RESULT "
-                                        f"{verdict.result})")
-            try:
-                loaded[t] = self._check(t, items)
-            except MissionStoreError as exc:
-                raise MissionStoreError(f"{path}: {exc}") from exc
-            if t == MISSION_TYPE_MISSION and cur is not None:
-                if items and not 0 <= cur < len(items):
+                verdict = validate_list(items, t)
+                if not verdict.ok:
+                    raise MissionStoreError(f"{path}: {verdict.reason} (MAV_MISSION_RESULT "
+                                            f"{verdict.result})")
+                try:
+                    checked = self._check(t, items)
+                except MissionStoreError as exc:
+                    raise MissionStoreError(f"{path}: {exc}") from exc
+                if t == MISSION_TYPE_MISSION and cur is not None and items \
+                        and not 0 <= cur < len(items):
                     raise MissionStoreError(f"{path}: current_seq {cur} outside the list")
-                current = cur if items else 0
-        ids = {t: self._plan_id(items) for t, items in loaded.items()}
+            except (persistence.PersistenceError, MissionStoreError) as exc:
+                errors.append(str(exc))
+                continue
+            loaded[t] = checked
+            if t == MISSION_TYPE_MISSION:
+                current = (cur if cur is not None else 0) if items else 0
         for t, items in loaded.items():
             self._lists[t] = items
-            self._ids[t] = ids[t]
-        self._current_seq = current
+            self._ids[t] = self._plan_id(items)
+        if current is not None:
+            self._current_seq = current
+        if errors:
+            raise MissionStoreError("; ".join(errors))

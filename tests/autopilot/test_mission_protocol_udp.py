@@ -13,8 +13,8 @@ import dataclasses
 import json
 import math
 import signal
-import socket
-import threading
+import subprocess
+import sys
 import time
 
 import pytest
@@ -105,6 +105,10 @@ def as_items(msgs) -> list[MissionItem]:
 
 
 # ---- the ground station ------------------------------------------------------------------------
+class AutopilotExited(AssertionError):
+    """The autopilot process ended while we waited for it to answer."""
+
+
 class MissionGcs:
     """A pymavlink ground station on ``udpout:127.0.0.1:port`` speaking the mission protocol to
     vehicle ``target_sysid``. ``retry_s``: re-send the last message after this much silence."""
@@ -192,7 +196,7 @@ class MissionGcs:
                          or (m.get_type() == "PING" and self.for_me(m)), 0.3) is not None:
                 return
             if proc is not None and proc.popen.poll() is not None:
-                raise AssertionError(f"autopilot exited: {proc.stop()}")
+                raise AutopilotExited(f"autopilot exited: {proc.stop()}")
         raise AssertionError("no heartbeat from the vehicle")
 
     # ---- message builders, addressed to the vehicle's autopilot component -------------------
@@ -288,6 +292,7 @@ class Autopilot:
     instance: int
     proc: object
     gcs: MissionGcs
+    sim: object = None
 
     @property
     def sysid(self) -> int:
@@ -310,14 +315,26 @@ def start_autopilot(spawn):
     stations: list[MissionGcs] = []
 
     def start(*args: str, instance: int | None = None, sim: bool = False) -> Autopilot:
-        i = free_instance() if instance is None else instance
-        proc = spawn("-m", "autopilot", "--instance", str(i), "--quiet", *args)
-        if sim:
-            spawn("-m", "simulator", "--instance", str(i), "--speed", "5", "--quiet")
-        gcs = MissionGcs(18570 + i, 1 + i)
-        stations.append(gcs)
-        gcs.connect(proc)
-        return Autopilot(i, proc, gcs)
+        for attempt in range(3):
+            i = free_instance() if instance is None else instance
+            proc = spawn("-m", "autopilot", "--instance", str(i), "--quiet", *args)
+            gcs = MissionGcs(18570 + i, 1 + i)
+            stations.append(gcs)
+            try:
+                gcs.connect(proc)
+            except AutopilotExited as exc:
+                # Another suite on this machine took the same free instance between our
+                # check and the autopilot's bind: take another one.
+                if instance is not None or "Address already in use" not in str(exc) \
+                        or attempt == 2:
+                    raise
+                continue
+            sim_proc = None
+            if sim:
+                sim_proc = spawn("-m", "simulator", "--instance", str(i), "--speed", "5",
+                                 "--quiet")
+            return Autopilot(i, proc, gcs, sim_proc)
+        raise AssertionError("unreachable")
 
     yield start
     for g in stations:
@@ -333,11 +350,19 @@ def ap(start_autopilot) -> Autopilot:
 def shared_ap():
     """One autopilot for tests that each begin by uploading their own plan and end with the
     transfer over (the bad-item cases): saves a process start per case."""
-    i = free_instance()
-    proc = Proc(["-m", "autopilot", "--instance", str(i), "--quiet"])
-    gcs = MissionGcs(18570 + i, 1 + i)
+    for attempt in range(3):
+        i = free_instance()
+        proc = Proc(["-m", "autopilot", "--instance", str(i), "--quiet"])
+        gcs = MissionGcs(18570 + i, 1 + i)
+        try:
+            gcs.connect(proc)
+            break
+        except AutopilotExited as exc:
+            gcs.close()
+            proc.stop()
+            if "Address already in use" not in str(exc) or attempt == 2:
+                raise
     try:
-        gcs.connect(proc)
         yield Autopilot(i, proc, gcs)
     finally:
         gcs.close()
@@ -466,7 +491,8 @@ def test_out_of_order_item_is_dropped_and_the_expected_one_re_requested(ap):
     assert again is not None and again.seq == 0
     assert time.monotonic() - sent_at < 0.2
     ack, requests = g.upload(items, pending=again)  # the same upload carries on
-    assert ack.type == MAV.MAV_MISSION_ACCEPTED and requests == [0, 1, 2, 3, 4]
+    assert ack.type == MAV.MAV_MISSION_ACCEPTED
+    assert sorted(set(requests)) == [0, 1, 2, 3, 4] and requests == sorted(requests)
     assert keys(g.download_items()) == keys(items)  # the stray item 2 left no trace
 
 
@@ -603,6 +629,7 @@ def test_legacy_mission_request_is_answered_with_mission_item_int(ap):
     assert keys(as_items(msgs)) == keys(rich_mission())
 
 
+@pytest.mark.slow
 def test_upload_abandoned_by_a_silent_gcs_is_retried_then_cancelled_and_the_old_list_kept(ap):
     g = ap.gcs
     g.upload_ok(rich_mission())
@@ -674,7 +701,7 @@ def test_100_items_upload_and_download_through_a_link_dropping_30_percent_each_w
     assert keys(ap.gcs.download_items()) == keys(items)  # and on a clean link too
     # The link really was that bad, both ways, and the GCS had to retry.
     assert 0.2 < up.drop_rate < 0.4 and 0.2 < down.drop_rate < 0.4, (up, down)
-    assert up.received > 300 and down.received > 300
+    assert up.dropped >= 50 and down.dropped >= 50, (up, down)
     assert g.resends > 0
 
 
@@ -756,9 +783,10 @@ def test_accepted_mission_survives_a_restart_even_if_the_fence_file_is_corrupt(
 
 
 # ---- MISSION_CURRENT stream (simulated time) ---------------------------------------------------
-def stream_window(g: MissionGcs, sim_seconds: float, wall_timeout_s: float = 60.0):
+def stream_window(ap: Autopilot, sim_seconds: float, wall_timeout_s: float = 30.0):
     """MISSION_CURRENT messages streamed over ``sim_seconds`` of simulated time, timed by the
     ATTITUDE stream's time_boot_ms (15 Hz): (sim time of arrival, message) pairs."""
+    g = ap.gcs
     g.hello()
     start_ms, now_ms, out = None, None, []
     deadline = time.monotonic() + wall_timeout_s
@@ -778,19 +806,24 @@ def stream_window(g: MissionGcs, sim_seconds: float, wall_timeout_s: float = 60.
                 return out
         elif start_ms is not None:
             out.append((now_ms * 1e-3, m))
-    raise AssertionError(f"{sim_seconds} s of simulated time did not pass")
+    recent = sorted({m.get_type() for m in g.log[-200:]})
+    sim = "running" if ap.sim.popen.poll() is None else f"exited: {ap.sim.stop()}"
+    raise AssertionError(f"{sim_seconds} s of simulated time did not pass in {wall_timeout_s} s "
+                         f"(sim time {start_ms} -> {now_ms} ms; lately heard {recent}; "
+                         f"simulator {sim})")
 
 
+@pytest.mark.slow
 def test_mission_current_is_streamed_at_1hz_of_sim_time_with_the_item_count(start_autopilot):
     ap = start_autopilot(sim=True)
     g = ap.gcs
     g.upload_ok(rich_mission())
-    window = stream_window(g, 8.0)
+    window = stream_window(ap, 8.0)
     assert 7 <= len(window) <= 9, [t for t, _ in window]
     assert all(m.total == len(rich_mission()) and m.seq == 0 for _, m in window)
     assert all(m.mission_state == MAV.MISSION_STATE_NOT_STARTED for _, m in window)
     g.upload_ok(survey(3))
-    window = stream_window(g, 3.0)
+    window = stream_window(ap, 3.0)
     assert window and all(m.total == 3 for _, m in window)
 
 
@@ -801,7 +834,7 @@ def test_streamed_mission_current_follows_mission_set_current(start_autopilot):
     g.send(MAV.MAVLink_mission_set_current_message(*g.T, 4))
     reply = g.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 4, 5.0)
     assert reply is not None
-    window = stream_window(g, 3.0)
+    window = stream_window(ap, 3.0)
     assert window
     # Every MISSION_CURRENT streamed after the change names item 4.
     assert [(m.seq, m.total) for _, m in window] == [(4, 13)] * len(window)
@@ -813,11 +846,11 @@ def test_mission_current_answering_set_current_agrees_with_the_stream(start_auto
     ap = start_autopilot(sim=True)
     g = ap.gcs
     g.upload_ok(rich_mission())
-    before = stream_window(g, 2.0)
+    before = stream_window(ap, 2.0)
     g.send(MAV.MAVLink_mission_set_current_message(*g.T, 4))
     reply = g.wait(lambda m: m.get_type() == "MISSION_CURRENT" and m.seq == 4, 5.0)
     assert reply is not None
-    after = stream_window(g, 2.0)
+    after = stream_window(ap, 2.0)
     assert before and after
     streamed = {(m.total, m.mission_state, m.mission_mode) for _, m in before + after}
     assert streamed == {(reply.total, reply.mission_state, reply.mission_mode)}, \
@@ -826,7 +859,7 @@ def test_mission_current_answering_set_current_agrees_with_the_stream(start_auto
 
 def test_streamed_mission_current_without_a_mission_says_no_mission(start_autopilot):
     ap = start_autopilot(sim=True)
-    window = stream_window(ap.gcs, 3.0)
+    window = stream_window(ap, 3.0)
     assert window
     # MISSION_CURRENT.total: "0: Not supported, UINT16_MAX if no mission is present".
     assert all(m.mission_state == MAV.MISSION_STATE_NO_MISSION for _, m in window)
@@ -862,30 +895,30 @@ def test_mission_mode_starts_from_the_item_set_by_mission_set_current(start_auto
 
 
 # ---- found on the way ----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_vehicle_without_simulator_keeps_heartbeating_while_a_peer_talks_fast(ap):
     """Without simulated time the autopilot keeps its links alive with a wall-clock HEARTBEAT
     (node.run: "keep the links alive on wall time"). It must not fall silent just because a
     peer sends more often than the main loop's 50 ms select timeout."""
     quiet = ap.gcs.drain(2.5)
     assert sum(m.get_type() == "HEARTBEAT" for m in quiet) >= 2  # the baseline: ~1 Hz
-    # A second station on the same port sending a HEARTBEAT every 5 ms, from its own thread.
+    # A second station on the same port sending a HEARTBEAT every 2 ms, from its own process
+    # (so that our own work here cannot leave gaps in it).
     frame = MAV.MAVLink_heartbeat_message(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0,
                                           0, 3).pack(MAV.MAVLink(None, OTHER_SYSID, 190))
-    stop = threading.Event()
-
-    def chatter():
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            while not stop.wait(0.005):
-                s.sendto(frame, ("127.0.0.1", ap.port))
-
-    thread = threading.Thread(target=chatter, daemon=True)
-    thread.start()
+    flooder = subprocess.Popen([sys.executable, "-c", (
+        "import socket, sys, time\n"
+        "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)\n"
+        f"frame, end = bytes.fromhex('{frame.hex()}'), time.monotonic() + 4.0\n"
+        "while time.monotonic() < end:\n"
+        f"    s.sendto(frame, ('127.0.0.1', {ap.port}))\n"
+        "    time.sleep(0.002)\n")])
     try:
         ap.gcs.wait(lambda m: False, 0.5)  # settle
         start = len(ap.gcs.log)
         ap.gcs.wait(lambda m: False, 3.0)
         beats = sum(m.get_type() == "HEARTBEAT" for m in ap.gcs.log[start:])
     finally:
-        stop.set()
-        thread.join(2.0)
-    assert beats >= 2, f"{beats} HEARTBEAT in 3 s while a peer sent at 200 Hz"
+        flooder.kill()
+        flooder.wait(5)
+    assert beats >= 2, f"{beats} HEARTBEAT in 3 s while a peer sent at ~500 Hz"

@@ -97,31 +97,38 @@ def test_missing_directory_or_files_load_as_empty(tmp_path):
     lambda d: d.__setitem__("current_seq", 500),
 ], ids=["top-level-key", "item-key", "missing-key", "wrong-type", "out-of-int32", "bad-seq",
         "unsupported-frame", "wrong-type-file", "future-version", "current-outside"])
-def test_bad_mission_file_is_an_error_and_nothing_is_loaded(tmp_path, damage):
-    full_store().save(tmp_path)
+def test_bad_mission_file_is_an_error_and_only_that_list_is_not_loaded(tmp_path, damage):
+    good = full_store()
+    good.save(tmp_path)
     doc = json.loads((tmp_path / "mission.json").read_text())
     damage(doc)
     (tmp_path / "mission.json").write_text(json.dumps(doc))
     s = MissionStore()
     with pytest.raises(MissionStoreError, match="mission.json"):
         s.load(tmp_path)
-    assert [s.count(t) for t in (0, 1, 2)] == [0, 0, 0], "nothing half-loaded"
+    # The bad list stays as it was (empty); the good fence and rally files still load, each
+    # whole: a corrupt file must not throw away the other lists.
+    assert s.count(0) == 0, "nothing of the bad list half-loaded"
+    assert [s.count(t) for t in (1, 2)] == [good.count(1), good.count(2)]
 
 
 @pytest.mark.parametrize("content", [b"{\"format\": \"quadsitl-mi", b"\xff\xfe\x00garbage",
                                      b"[1, 2, 3]", b"NaN", b""])
-def test_corrupt_file_is_an_error_and_the_store_stays_as_it_was(tmp_path, content):
-    full_store().save(tmp_path)
+def test_corrupt_file_is_an_error_and_only_its_list_stays_as_it_was(tmp_path, content):
+    good = full_store()
+    good.save(tmp_path)
     (tmp_path / "rally.json").write_bytes(content)  # the last file read: the others were fine
     s = MissionStore()
     with pytest.raises(MissionStoreError, match="rally.json"):
         s.load(tmp_path)
-    assert [s.count(t) for t in (0, 1, 2)] == [0, 0, 0]
+    assert [s.count(t) for t in (0, 1, 2)] == [good.count(0), good.count(1), 0]
     loaded = full_store()
     before = {t: loaded.items(t) for t in (0, 1, 2)}
     with pytest.raises(MissionStoreError):
         loaded.load(tmp_path)
-    assert {t: loaded.items(t) for t in (0, 1, 2)} == before  # a loaded store keeps its lists
+    # A loaded store keeps the list whose file is bad, and reloads the good ones unchanged
+    # (compared by repr: the items hold NaN yaw, and NaN != NaN).
+    assert {t: repr(loaded.items(t)) for t in (0, 1, 2)} == {t: repr(v) for t, v in before.items()}
 
 
 def test_capacity_beyond_limit_raises_no_space_and_changes_nothing():
