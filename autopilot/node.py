@@ -513,6 +513,25 @@ class AutopilotNode:
         alt = item.z + (self.home[2] if item.frame in mi.RELATIVE_ALT_FRAMES else 0.0)
         return self.ltp.ned_from_geodetic(item.x * 1e-7, item.y * 1e-7, alt)
 
+    def _soft_reboot(self) -> None:
+        """PREFLIGHT_REBOOT_SHUTDOWN in simulation: start the flight stack afresh (parameters
+        and missions from storage, estimator realigned), keeping the links and the clock."""
+        self.reboot_requested = False
+        if self.storage is not None:
+            try:
+                self.storage.load_into(self.store)
+            except ParamError as exc:
+                print(f"autopilot: parameters not reloaded: {exc}", file=sys.stderr, flush=True)
+        self._apply_params()
+        self.ekf.reset()
+        self.commander = Commander(self.store.commander)
+        self.land_detector.reset()
+        self.navigator = Navigator(self.store.nav)
+        self.cascade.reset()
+        self.home = None
+        self._converged_until_us = -1
+        self.statustext("Rebooted: flight stack restarted", mavlink2.MAV_SEVERITY_NOTICE)
+
     # ---- missions --------------------------------------------------------------------------
     def _handle_mission(self, link: MavlinkUdp, m) -> None:
         # Mission transfer timers are link timers: wall time, whatever the speed factor.
@@ -608,6 +627,8 @@ class AutopilotNode:
                     self._handle_gcs(self.gcs)
                 if self.api.sock in ready:
                     self._handle_gcs(self.api)
+                if self.reboot_requested:
+                    self._soft_reboot()
                 for link, msg in self.mission_protocol.tick(time.monotonic()):
                     link.queue(msg)
                     link.flush()

@@ -182,3 +182,21 @@ def test_standard_modes_are_listed_by_name_and_selectable(vehicle_factory):
     # Selecting Land by its standard number while disarmed on the ground is refused.
     assert v.command(262, dev.MAV_STANDARD_MODE_LAND) == MAV.MAV_RESULT_TEMPORARILY_REJECTED
     assert v.command(262, dev.MAV_STANDARD_MODE_ORBIT) == MAV.MAV_RESULT_UNSUPPORTED
+
+
+def test_reboot_command_restarts_the_flight_stack_when_disarmed(vehicle_factory):
+    v = vehicle_factory()
+    v.wait_prearm_ok()
+    assert v.command(MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: any("Rebooted" in t for t in v.texts), 20, "the reboot notice")
+    bit = MAV.MAV_SYS_STATUS_PREARM_CHECK
+    down = v.wait_message("SYS_STATUS", lambda m: not m.onboard_control_sensors_health & bit,
+                          since=v.command_mark)  # restarted: not ready until realigned
+    v.wait_message("SYS_STATUS", lambda m: m.onboard_control_sensors_health & bit,
+                   since=v.log.index(down), timeout_s=60)
+    assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: v.armed, 10, "armed")
+    assert v.command(MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) \
+        == MAV.MAV_RESULT_TEMPORARILY_REJECTED  # never while armed
+    assert v.command(MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 2) \
+        == MAV.MAV_RESULT_TEMPORARILY_REJECTED
