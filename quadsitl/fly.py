@@ -36,7 +36,6 @@ import math
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -56,6 +55,7 @@ from quadsitl.cli import start_vehicle, stop_processes
 from quadsitl.cliargs import parse_param, parse_triple
 from quadsitl.geodesy import LocalTangentPlane
 from quadsitl.mavlink_udp import MavlinkUdp
+from quadsitl.ports import port_free
 
 PROG = "quadsitl fly"
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)   # the simulator's default (PX4 SITL's Zurich)
@@ -235,15 +235,6 @@ def _max_distance(entries, key: str) -> float | None:
 
 
 # ---- checks before starting anything ---------------------------------------------------------
-def _port_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 def check_before_start(args):
     """The mission plan, or FlyError(code 2) for anything wrong that needs no process."""
     try:
@@ -280,7 +271,7 @@ def check_before_start(args):
     i = args.instance
     busy = [f"{base + i} ({what})" for base, what in (
         (4560, "simulator link"), (18570, "GCS link"), (14580, "API link"),
-        (14600, "simulator control link")) if not _port_free(base + i)]
+        (14600, "simulator control link")) if not port_free(base + i)]
     if busy:
         raise FlyError(f"instance {i}: UDP port {', '.join(busy)} on 127.0.0.1 is in use "
                        "(another vehicle running?); choose another --instance",

@@ -5,23 +5,15 @@ import os
 
 # Real ground stations speak MAVLink 2 to PX4; make pymavlink's mavutil do the same.
 os.environ.setdefault("MAVLINK20", "1")
-import socket
 import subprocess
 import sys
 import time
 
 import pytest
 
+from quadsitl.ports import port_free
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def _port_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 _next_instance = [20 + (os.getpid() % 40)]
@@ -32,7 +24,7 @@ def free_instance() -> int:
     for _ in range(200):
         i = _next_instance[0]
         _next_instance[0] = 20 + (i - 19) % 180
-        if all(_port_free(base + i) for base in (4560, 14600, 14580, 18570)):
+        if all(port_free(base + i) for base in (4560, 14600, 14580, 18570)):
             return i
     raise RuntimeError("no free vehicle instance")
 

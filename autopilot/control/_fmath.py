@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from autopilot.estimator import fastquat
+
 NAN = float("nan")
 NAN3 = (NAN, NAN, NAN)
 ZERO3 = (0.0, 0.0, 0.0)
@@ -35,14 +37,7 @@ def finite3(v) -> bool:
 
 
 
-def quat_mul(a, b):
-    """Hamilton product a ⊗ b."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
+quat_mul = fastquat.mul  # Hamilton product a ⊗ b on float tuples, shared with the estimator
 
 
 
