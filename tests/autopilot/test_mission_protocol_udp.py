@@ -489,7 +489,7 @@ def test_out_of_order_item_is_dropped_and_the_expected_one_re_requested(ap):
     g.send(g.item_msg(_bad(items[2], z=99.0)))
     again = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0)
     assert again is not None and again.seq == 0
-    assert time.monotonic() - sent_at < 0.2
+    assert time.monotonic() - sent_at < 0.24  # the retry timer would take 0.25 s
     ack, requests = g.upload(items, pending=again)  # the same upload carries on
     assert ack.type == MAV.MAV_MISSION_ACCEPTED
     assert sorted(set(requests)) == [0, 1, 2, 3, 4] and requests == sorted(requests)

@@ -170,7 +170,10 @@ def test_a_repeated_ack_of_an_upload_does_not_end_the_next_transfer(vehicle):
     peer, link = vehicle
     peer.duplicate_request_seqs = {len(SQUARE) - 1}     # last item twice: the vehicle ACKs twice
     mission_client.upload(link, SQUARE, **FAST)
-    assert peer.items_received.count(len(SQUARE) - 1) == 2
+    # Whether the second request is answered depends on whether it arrives before the ACK
+    # that ends the upload; either way the list is complete and the next transfers work.
+    assert peer.items_received.count(len(SQUARE) - 1) in (1, 2)
+    assert len(peer.lists[0]) == len(SQUARE)
     assert same_items(mission_client.download(link, **FAST), SQUARE, float32=True)
     mission_client.upload(link, SQUARE[:3], **FAST)
     assert len(peer.lists[0]) == 3
