@@ -11,20 +11,23 @@ import time
 
 import pytest
 
-from quadsitl.ports import port_free
+from quadsitl.ports import instance_ports, port_free
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-_next_instance = [20 + (os.getpid() % 40)]
+# Instances 20..59 only: instance i's API link sends to 14540+i, which is instance (i-40)'s
+# API bind port (PX4's numbering overlaps the same way), so a 40-wide range never cross-talks.
+FIRST_INSTANCE, INSTANCES = 20, 40
+_next_instance = [FIRST_INSTANCE + (os.getpid() % INSTANCES)]
 
 
 def free_instance() -> int:
-    """A vehicle instance whose default ports (4560+i, 14600+i, 14580+i, 18570+i) are free."""
-    for _ in range(200):
+    """A vehicle instance whose ports (instance_ports(i)) are free."""
+    for _ in range(2 * INSTANCES):
         i = _next_instance[0]
-        _next_instance[0] = 20 + (i - 19) % 180
-        if all(port_free(base + i) for base in (4560, 14600, 14580, 18570)):
+        _next_instance[0] = FIRST_INSTANCE + (i - FIRST_INSTANCE + 1) % INSTANCES
+        if all(port_free(p) for p in instance_ports(i)):
             return i
     raise RuntimeError("no free vehicle instance")
 
