@@ -18,7 +18,8 @@ from quadsitl.mission_item import (  # noqa: F401 — re-exported for the file r
     NAV_FENCE_CIRCLE_EXCLUSION, NAV_FENCE_CIRCLE_INCLUSION, NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
     NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_LAND, NAV_LOITER_TIME, NAV_LOITER_TURNS,
     NAV_LOITER_UNLIM, NAV_RALLY_POINT, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
-    RELATIVE_ALT_FRAMES, MissionItem)
+    POLYGON_COMMANDS, RELATIVE_ALT_FRAMES, MissionItem)
+from quadsitl.mission_item import polygon_runs as split_polygons
 
 
 class MissionFileError(Exception):
@@ -53,8 +54,6 @@ COMMANDS: dict[int, tuple[str, int, bool]] = {
     NAV_FENCE_CIRCLE_EXCLUSION: ("MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION", MISSION_TYPE_FENCE, True),
     NAV_RALLY_POINT: ("MAV_CMD_NAV_RALLY_POINT", MISSION_TYPE_RALLY, True),
 }
-POLYGON_COMMANDS = frozenset({NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-                              NAV_FENCE_POLYGON_VERTEX_EXCLUSION})
 CIRCLE_COMMANDS = frozenset({NAV_FENCE_CIRCLE_INCLUSION, NAV_FENCE_CIRCLE_EXCLUSION})
 MISSION_TYPES = (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY)
 MISSION_TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence",
@@ -175,20 +174,11 @@ def _check_command_params(item: MissionItem, name: str, where: str) -> None:
 
 def polygon_runs(fence: tuple[MissionItem, ...], where: str) -> list[tuple[int, int, int]]:
     """(command, first index, vertex count) of each polygon; errors if a run is broken."""
-    runs, i = [], 0
-    while i < len(fence):
-        item = fence[i]
-        if item.command not in POLYGON_COMMANDS:
-            i += 1
-            continue
-        count = int(item.param1)
-        block = fence[i:i + count]
-        if len(block) != count or any(v.command != item.command or v.param1 != item.param1
-                                      for v in block):
-            raise MissionFileError(f"{where} fence item {i}: polygon of {count} vertices is not "
-                                   f"followed by {count - 1} more vertices of the same polygon")
-        runs.append((item.command, i, count))
-        i += count
+    runs, broken = split_polygons(fence)
+    if broken is not None:
+        count = int(fence[broken].param1)
+        raise MissionFileError(f"{where} fence item {broken}: polygon of {count} vertices is "
+                               f"not followed by {count - 1} more vertices of the same polygon")
     return runs
 
 

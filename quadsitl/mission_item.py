@@ -88,5 +88,27 @@ FRAME_MISSION = 2              # "no frame": params 5–7 are plain numbers
 FRAME_GLOBAL_RELATIVE_ALT = 3
 FRAME_GLOBAL_INT = 5
 FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+POLYGON_COMMANDS = frozenset({NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                              NAV_FENCE_POLYGON_VERTEX_EXCLUSION})
 RELATIVE_ALT_FRAMES = frozenset({FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 AMSL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_INT})
+
+
+def polygon_runs(items) -> tuple[list[tuple[int, int, int]], int | None]:
+    """Fence polygons as (command, first index, vertex count), and the index of the first
+    vertex whose polygon is broken (None when every polygon is param1 consecutive vertices of
+    one kind, all declaring that count). The vehicle and the ground tools word the error."""
+    runs, i = [], 0
+    while i < len(items):
+        first = items[i]
+        if first.command not in POLYGON_COMMANDS:
+            i += 1
+            continue
+        n = int(first.param1)
+        group = items[i:i + n]
+        if n < 1 or len(group) < n or any(v.command != first.command
+                                          or v.param1 != first.param1 for v in group):
+            return runs, i
+        runs.append((first.command, i, n))
+        i += n
+    return runs, None

@@ -21,7 +21,7 @@ from typing import NamedTuple
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadsitl.mission_item import (MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MISSION_TYPE_RALLY,
-                                   MissionItem)
+                                   POLYGON_COMMANDS, MissionItem, polygon_runs)
 
 R = mavlink2  # MAV_MISSION_RESULT values live in the dialect module
 
@@ -45,8 +45,6 @@ NON_POSITIONAL_MISSION_COMMANDS = frozenset({
     C.MAV_CMD_NAV_RETURN_TO_LAUNCH, C.MAV_CMD_NAV_DELAY, C.MAV_CMD_DO_JUMP,
     C.MAV_CMD_DO_CHANGE_SPEED, C.MAV_CMD_DO_SET_HOME, C.MAV_CMD_CONDITION_DELAY,
     C.MAV_CMD_CONDITION_YAW})
-POLYGON_COMMANDS = frozenset({C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-                              C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION})
 CIRCLE_COMMANDS = frozenset({C.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
                              C.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION})
 FENCE_COMMANDS = POLYGON_COMMANDS | CIRCLE_COMMANDS | {C.MAV_CMD_NAV_FENCE_RETURN_POINT}
@@ -290,21 +288,14 @@ def validate_item(item: MissionItem, mission_type: int, mission_count: int) -> V
 
 def _check_polygons(items: Sequence[MissionItem]) -> Verdict | None:
     """Each polygon is param1 consecutive vertices of one kind, all declaring the same count."""
-    i = 0
-    while i < len(items):
-        first = items[i]
-        if first.command not in POLYGON_COMMANDS:
-            i += 1
-            continue
-        n = int(first.param1)
-        group = items[i:i + n]
-        if len(group) < n or any(v.command != first.command or v.param1 != first.param1
-                                 for v in group):
-            return Verdict(R.MAV_MISSION_INVALID_PARAM1,
-                           f"item {first.seq}: polygon declares {n} vertices, "
-                           f"the list does not hold {n} consecutive ones")
-        i += n
-    return None
+    _, broken = polygon_runs(items)
+    if broken is None:
+        return None
+    first = items[broken]
+    n = int(first.param1)
+    return Verdict(R.MAV_MISSION_INVALID_PARAM1,
+                   f"item {first.seq}: polygon declares {n} vertices, "
+                   f"the list does not hold {n} consecutive ones")
 
 
 def validate_list(items: Sequence[MissionItem], mission_type: int) -> Verdict:

@@ -22,6 +22,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as MAV
 
 from quadsitl.mission_item import MissionItem
+from tests.autopilot.mission import gcs_side as shared_plans
 from tests.conftest import Proc, free_instance
 from tests.lossy_proxy import LossyProxy
 
@@ -45,24 +46,7 @@ def result_name(value: int) -> str:
 # ---- plans (every value exact in float32, the wire's type) --------------------------------------
 def rich_mission() -> list[MissionItem]:
     """Every mission command the vehicle flies, once; a NaN yaw ("keep heading") included."""
-    return [
-        MissionItem(0, GRA, MAV.MAV_CMD_NAV_TAKEOFF, x=LAT0, y=LON0, z=15.0, param4=90.0),
-        MissionItem(1, MIS, MAV.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=5.0, param3=-1.0),
-        MissionItem(2, GRA, MAV.MAV_CMD_NAV_WAYPOINT, param1=2.0, param2=1.5, param4=NAN,
-                    x=LAT0 + 500, y=LON0 + 500, z=20.0),
-        MissionItem(3, MIS, MAV.MAV_CMD_CONDITION_YAW, param1=180.0, param2=30.0, param3=1.0),
-        MissionItem(4, MAV.MAV_FRAME_GLOBAL_INT, MAV.MAV_CMD_NAV_LOITER_TIME, param1=5.0,
-                    x=LAT0 + 900, y=LON0, z=500.0),
-        MissionItem(5, GRA, MAV.MAV_CMD_NAV_LOITER_TURNS, param1=2.0, param3=10.0, x=LAT0,
-                    y=LON0 + 900, z=20.0),
-        MissionItem(6, MIS, MAV.MAV_CMD_CONDITION_DELAY, param1=3.0),
-        MissionItem(7, MIS, MAV.MAV_CMD_NAV_DELAY, param1=4.0),
-        MissionItem(8, MIS, MAV.MAV_CMD_DO_JUMP, param1=2.0, param2=1.0),
-        MissionItem(9, MIS, MAV.MAV_CMD_DO_SET_HOME, param1=1.0),
-        MissionItem(10, GRA, MAV.MAV_CMD_NAV_LOITER_UNLIM, x=LAT0, y=LON0, z=20.0),
-        MissionItem(11, MIS, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH),
-        MissionItem(12, GRA, MAV.MAV_CMD_NAV_LAND, x=LAT0, y=LON0, z=0.0),
-    ]
+    return shared_plans.rich_mission(nan_yaw=True)
 
 
 def survey(n: int, alt0: float = 10.0) -> list[MissionItem]:
@@ -84,9 +68,7 @@ def fence_plan() -> list[MissionItem]:
     return [it.with_seq(i) for i, it in enumerate(items)]
 
 
-def rally_plan(n: int = 3) -> list[MissionItem]:
-    return [MissionItem(i, GRA, MAV.MAV_CMD_NAV_RALLY_POINT, x=LAT0 + 1000 * i,
-                        y=LON0 - 1000 * i, z=25.0, mission_type=RALLY) for i in range(n)]
+rally_plan = shared_plans.rally_plan
 
 
 def key(item: MissionItem) -> tuple:

@@ -112,14 +112,15 @@ def survey_mission(n: int) -> list[MissionItem]:
     return [waypoint(i, north_e7=100 * i, alt_m=10.0 + (i % 7)) for i in range(n)]
 
 
-def rich_mission() -> list[MissionItem]:
-    """Every supported mission command once, with values exact in float32 (the wire's type)."""
+def rich_mission(nan_yaw: bool = False) -> list[MissionItem]:
+    """Every supported mission command once, with values exact in float32 (the wire's type);
+    with ``nan_yaw`` the waypoint keeps its heading (param4 NaN, as QGroundControl writes)."""
     G, Mi = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_MISSION
     return [
         MissionItem(0, G, M.MAV_CMD_NAV_TAKEOFF, x=LAT0_E7, y=LON0_E7, z=15.0, param4=90.0),
         MissionItem(1, Mi, M.MAV_CMD_DO_CHANGE_SPEED, param1=1.0, param2=5.0, param3=-1.0),
         MissionItem(2, G, M.MAV_CMD_NAV_WAYPOINT, param1=2.0, param2=1.5, x=LAT0_E7 + 500,
-                    y=LON0_E7 + 500, z=20.0),
+                    y=LON0_E7 + 500, z=20.0, param4=float("nan") if nan_yaw else 0.0),
         MissionItem(3, Mi, M.MAV_CMD_CONDITION_YAW, param1=180.0, param2=30.0, param3=1.0),
         MissionItem(4, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_NAV_LOITER_TIME, param1=5.0,
                     x=LAT0_E7 + 900, y=LON0_E7, z=500.0),
