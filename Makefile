@@ -23,8 +23,10 @@ test: $(STAMP)
 experiments: $(STAMP)
 	$(BIN)/python -m gcs_scripts.experiments --out experiments_out $(EXPERIMENTS_ARGS)
 
+# Every figure of issue #11 in one table (bench/suite.py); BENCH_ARGS=--quick for a smoke run,
+# BENCH_ARGS="--json OUT" to keep the rows.
 bench: $(STAMP)
-	$(BIN)/python bench/sim_speed.py
+	$(BIN)/python bench/suite.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -99,6 +99,11 @@ class CommandHandler:
         for msg in out.follow_up:
             link.queue(msg)
 
+    def refuse(self, link, m, reason: str) -> None:
+        """DENIED without looking further (a value no command can use, ``link_guard``)."""
+        self.node.statustext(reason, mavlink2.MAV_SEVERITY_WARNING)
+        self._ack(link, m, int(Result.DENIED))
+
     def _ack(self, link, m, result: int, progress: int = 0) -> None:
         link.queue(telemetry.command_ack(m.command, result, m.get_srcSystem(),
                                          m.get_srcComponent(), progress))
@@ -220,9 +225,12 @@ class CommandHandler:
         return Outcome(Result(result), "" if result == 0 else f"Message {int(p[0])} not streamed")
 
     def _get_message_interval(self, m, p, link) -> Outcome:
-        interval = self._stream_of(link).get_interval_us(p[0])
+        msg_id = int(p[0])
+        if not 0 <= msg_id <= 0xFFFF:   # MESSAGE_INTERVAL.message_id is a uint16
+            raise ValueError(f"message id {msg_id} out of range")
+        interval = self._stream_of(link).get_interval_us(msg_id)
         return Outcome(Result.ACCEPTED, follow_up=(
-            mavlink2.MAVLink_message_interval_message(int(p[0]), interval),))
+            mavlink2.MAVLink_message_interval_message(msg_id, interval),))
 
     def _request_message(self, m, p, link) -> Outcome:
         msg_id = int(p[0])

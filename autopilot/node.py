@@ -12,6 +12,7 @@ instrumentation only): ``timing_rows`` is the timing-budget table the process pr
 """
 from __future__ import annotations
 
+import dataclasses
 import gc
 import math
 import os
@@ -24,7 +25,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
-from autopilot import standard_modes, telemetry
+from autopilot import link_guard, standard_modes, telemetry
 from autopilot.commands import PX4_VERSION, CommandHandler
 from autopilot.flight_recording import FlightRecording
 from autopilot.manual_control import ManualControlParams
@@ -47,6 +48,7 @@ from autopilot.failsafe import Action, Failsafe, FailsafeInputs, FailsafeParams
 from autopilot.geofence import Geofence, zones_from_items
 from autopilot.motor_monitor import MotorMonitor
 from autopilot.land_detector import LandDetector
+from autopilot.link_health import RxReport
 from autopilot.modes import FlightMode
 from autopilot.navigator import Navigator
 from autopilot.param_file import ParamFile
@@ -55,13 +57,15 @@ from autopilot.vehicle_params import CommanderParams, LandDetectorParams, Naviga
 from quadsitl.airframe import GRAVITY_MPS2, load_airframe
 from quadsitl.earth import earth_field_ned_gauss
 from quadsitl.geodesy import LocalTangentPlane
-from autopilot.hal import KIND_BATTERY, KIND_GNSS, KIND_IMU, KIND_TRUTH, Hal
+from autopilot.hal import KIND_BATTERY, KIND_GNSS, KIND_IMU, KIND_RESTART, KIND_TRUTH, Hal
+from autopilot.hal.link_watch import SensorLinkWatch
 from autopilot.hal.mavlink_hil import MavlinkHil
 from quadsitl.mavlink_udp import MavlinkUdp
 from quadsitl import mission_item as mi
 from quadsitl.paramspec import ParamError, ParamStore
 from quadsitl.perf import PerfSamples, budget_row
 from quadsitl.rotation import euler_from_quat
+from quadsitl.signing import KeyStore, Signing, SigningKeyError, SigningParams
 
 MAV_COMP_ID_AUTOPILOT1 = 1
 IDLE_COMMAND = 0.1              # armed on the ground: props turn slowly, as PX4's idle PWM
@@ -69,6 +73,7 @@ PILOT_MESSAGES = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGE
                             "SET_ATTITUDE_TARGET", "MANUAL_CONTROL"})
 NAN3 = (float("nan"),) * 3
 NAN4 = (float("nan"),) * 4
+GCS_DATAGRAMS_PER_POLL = 64   # per link and main-loop pass
 POSITION_VALID_STD_M = 2.0      # horizontal 1σ below which the local position is usable
 CONTROL_ROWS = {   # the timing budget's controller row: what runs in the answer path
     "pid": "controller (pid: attitude+rate+mixer)",
@@ -109,7 +114,7 @@ class AutopilotNode:
             "cascade": type(c.params), "cal": GyroCalParams,
             "ctrl": ControllerSelectParams, "composite": CompositeParams, "dmc": DmcParams,
             "nmpc": NmpcParams, "offboard": OffboardParams, "manual": ManualControlParams,
-            "failsafe": FailsafeParams,
+            "failsafe": FailsafeParams, "signing": SigningParams,
         })
         # Controllers may derive defaults from the airframe (hover thrust): start from theirs.
         self.store.pos = c.position.params
@@ -148,6 +153,8 @@ class AutopilotNode:
                               MAV_COMP_ID_AUTOPILOT1,
                               default_peer=cfg.api_remote or ("127.0.0.1", 14540 + cfg.instance),
                               multi_peer=True, dialect=mavlink_dev)
+        self.signing = self._open_signing(cfg.storage_dir)
+        self.rx_report = RxReport()
         self.streams = [Stream(self.gcs, GCS_RATES_HZ), Stream(self.api, API_RATES_HZ)]
         if self.sim is not None:
             self.streams.append(Stream(self.sim, SIM_RATES_HZ))
@@ -208,6 +215,7 @@ class AutopilotNode:
         self._next_controller_report_us = 0
         self._reported_mode = None
         self._last_sensor_wall = -1e9
+        self.sensor_watch = SensorLinkWatch()
         self._gyro_frd_radps = (0.0, 0.0, 0.0)   # calibrated: offsets subtracted
         self._ekf_report: dict = {}
         self.mission_store = MissionStore(directory=cfg.storage_dir)
@@ -232,6 +240,8 @@ class AutopilotNode:
         self.navigator.params = s.nav
         if hasattr(self, "failsafe"):
             self.failsafe.params = s.failsafe
+        if hasattr(self, "signing"):
+            self.signing.mode = s.signing.mode
         self.cascade.position.params = s.pos
         self.cascade.attitude.params = s.att
         self.cascade.rate.params = s.rate
@@ -437,13 +447,14 @@ class AutopilotNode:
         armed = self.commander.armed
         landed = self._landed
         ctrl = self.controllers
-        if ctrl.selected == "pid" or self.cascade.override is not None:
-            # Offboard attitude targets go to the cascade's attitude stage, whichever
-            # controller flies the position modes.
+        override = self.cascade.override
+        if ctrl.selected == "pid" or (override is not None and not ctrl.flies(override)):
+            # Offboard attitude targets the selected controller cannot fly go to the
+            # cascade's attitude stage.
             st = self.cascade.update_attitude(state, dt_s, landed=landed, armed=armed)
             ctrl.note_pid(st)
         else:
-            st = ctrl.update(state, self._setpoint, dt_s, landed, armed)
+            st = ctrl.update(state, self._setpoint, dt_s, landed, armed, override)
             if getattr(st, "nmpc_ran", False):   # the solver's own clock (perf_counter)
                 self.nmpc_perf.add(st.solve_time_s)
         self._cascade_status = st
@@ -781,7 +792,8 @@ class AutopilotNode:
             lat, lon, alt, self.home, present, healthy, prearm_ok, v, a, pct, status,
             gps=self._gps_raw(), pos_sp_ned_m=sp.pos_ned_m, vel_sp_ned_mps=sp.vel_ned_mps,
             acc_sp_ned_mps2=sp.acc_ned_mps2, yaw_sp_rad=sp.yaw_rad, motor_cmd=self.motor_cmd,
-            imu=imu_t, **self._ekf_report, **extra)
+            imu=imu_t, errors_comm=self.rx_report.errors_comm,
+            drop_rate_comm=self.rx_report.drop_rate_comm, **self._ekf_report, **extra)
 
     def _gps_raw(self) -> tuple | None:
         """The latest fix in GPS_RAW_INT's units (once per fix, not per snapshot)."""
@@ -802,6 +814,7 @@ class AutopilotNode:
         if self.time_us >= self._next_mission_current_us or mode != self._reported_mode:
             self._next_mission_current_us = self.time_us + 1_000_000
             self.logs.report_errors()   # once a (simulated) second
+            self._report_link_health()
             self._reported_mode = mode
             self._send_mission_current()
             for link in (self.gcs, self.api):
@@ -823,6 +836,17 @@ class AutopilotNode:
         self.api.flush_coalesced()
         if self.sim is not None:
             self.sim.flush()
+
+    def _report_link_health(self) -> None:
+        links = [link for link in (self.gcs, self.api, self.sim) if link is not None]
+        values, event = self.rx_report.update(links, self.time_us * 1e-6)
+        for name, value in values:
+            msg = telemetry.named_value_int(self.time_us // 1000, name, value)
+            for link in (self.gcs, self.api):
+                link.queue(msg)
+        if event is not None:
+            self.logs.recorder.event(self.time_us, "link_rejections",
+                                     f"{sum(event.values())} incoming frames refused", **event)
 
     def statustext(self, text: str, severity: int = mavlink2.MAV_SEVERITY_INFO) -> None:
         for link in (self.gcs, self.api):
@@ -926,12 +950,23 @@ class AutopilotNode:
                 self.storage.load_into(self.store)
             except ParamError as exc:
                 print(f"autopilot: parameters not reloaded: {exc}", file=sys.stderr, flush=True)
+            try:
+                self.mission_store.load()
+            except MissionStoreError as exc:   # the bad list keeps what it had
+                print(f"autopilot: stored missions not reloaded: {exc}", file=sys.stderr,
+                      flush=True)
+            self._mission_list_changed()
         else:
             # Nothing stored (no --storage-dir, a PX4 without SD card): what was set since
             # start is lost; the defaults and the command line's --param come back.
             for name, value in {**self._defaults, **(self.cfg.params or {})}.items():
                 self.store.set(name, value)
         self._apply_params()
+        self._restart_flight_stack()
+        self.statustext("Rebooted: flight stack restarted", mavlink2.MAV_SEVERITY_NOTICE)
+
+    def _restart_flight_stack(self) -> None:
+        """Estimator realigned, disarmed, no home: what a reboot and a new simulator share."""
         self.ekf.reset()
         self.commander = Commander(self.store.commander)
         self.land_detector.reset()
@@ -945,7 +980,6 @@ class AutopilotNode:
         self._reset_outer_loop()
         self.home = None
         self._converged_until_us = -1
-        self.statustext("Rebooted: flight stack restarted", mavlink2.MAV_SEVERITY_NOTICE)
 
     # ---- missions --------------------------------------------------------------------------
     def _handle_mission(self, link: MavlinkUdp, m) -> None:
@@ -977,10 +1011,26 @@ class AutopilotNode:
         self.logs.recorder.mission_plan(self.time_us, self.mission_items, places)
 
     # ---- links -----------------------------------------------------------------------------
+    def _open_signing(self, storage_dir: str | None) -> Signing:
+        """The signing state both ground-station links share (quadsitl.signing)."""
+        store = KeyStore(storage_dir) if storage_dir else None
+        try:
+            signing = Signing(store, self.store.signing.mode)
+        except (OSError, SigningKeyError) as exc:
+            # Not overwritten: the operator may restore it. Until then no key is in force.
+            print(f"autopilot: signing key not loaded: {exc}", file=sys.stderr, flush=True)
+            signing = Signing(None, self.store.signing.mode)
+            signing.store = store
+        for link_id, link in enumerate((self.gcs, self.api)):
+            signing.attach(link.mav, link_id)
+            link.signing = signing
+        return signing
+
     def _handle_gcs(self, link: MavlinkUdp) -> None:
-        for m in link.receive():
+        # A bounded batch: a flood waits in the socket buffer while sensor ticks go on.
+        for m in link.receive(GCS_DATAGRAMS_PER_POLL):
             try:
-                self._handle_gcs_message(link, m)
+                self._dispatch_gcs(link, m)
             except Exception as exc:  # noqa: BLE001 — one bad message must not down the vehicle
                 link.counters.bad_datagrams += 1
                 print(f"autopilot: error handling {m.get_type()}: {exc!r}", file=sys.stderr,
@@ -988,6 +1038,41 @@ class AutopilotNode:
                 link.queue(telemetry.statustext(f"Internal error on {m.get_type()}",
                                                 mavlink2.MAV_SEVERITY_ERROR))
         link.flush()
+
+    def _dispatch_gcs(self, link: MavlinkUdp, m) -> None:
+        """One ground-station message: refused and counted (autopilot.link_guard) or handled."""
+        refused = link_guard.refusal(m, self.sysid)
+        if refused is not None:
+            counter, handled = refused
+            setattr(link.counters, counter, getattr(link.counters, counter) + 1)
+            if not handled:
+                return
+            if m.get_type() in ("COMMAND_LONG", "COMMAND_INT"):
+                if m.target_component in (0, MAV_COMP_ID_AUTOPILOT1):
+                    self.commands.refuse(link, m, "Command rejected: infinite parameter")
+                return
+        self._handle_gcs_message(link, m)
+
+    def _setup_signing(self, link: MavlinkUdp, m) -> None:
+        """SETUP_SIGNING as PX4 v1.18: trusted on first use, on any link; once a key is set
+        only a correctly signed one may change or clear it; never while armed."""
+        s = self.signing
+        if s.active and not s.verified(m._msgbuf, m.get_srcSystem(), m.get_srcComponent()):
+            link.counters.unsigned += 1
+            self.statustext("Signing setup refused: not signed with the current key",
+                            mavlink2.MAV_SEVERITY_WARNING)
+            return
+        if self.commander.armed:
+            self.statustext("Signing setup refused: vehicle armed", mavlink2.MAV_SEVERITY_WARNING)
+            return
+        try:
+            s.set_key(bytes(m.secret_key), m.initial_timestamp)
+        except (OSError, SigningKeyError) as exc:
+            self.statustext(f"Signing key not stored: {getattr(exc, 'strerror', None) or exc}",
+                            mavlink2.MAV_SEVERITY_ERROR)
+            return
+        self.statustext("Signing key set" if s.active else "Signing disabled",
+                        mavlink2.MAV_SEVERITY_NOTICE)
 
     def _handle_gcs_message(self, link: MavlinkUdp, m) -> None:
         t = m.get_type()
@@ -1010,15 +1095,19 @@ class AutopilotNode:
                                                                   m.target_component)
             if target[0] in (0, self.sysid) and target[1] in (0, MAV_COMP_ID_AUTOPILOT1):
                 home_alt = self.home[2] if self.home is not None else math.nan
+                refused = self.pilot.refused
                 why = self.pilot.on_message(
                     m, self.state, self.ltp.ned_from_geodetic if self.ltp else None, home_alt,
                     self.time_us * 1e-6, time.monotonic())
+                link.counters.bad_values += self.pilot.refused - refused
                 if why:
                     self.statustext(why, mavlink2.MAV_SEVERITY_WARNING)
         elif t == "HEARTBEAT":
             if m.type == mavlink2.MAV_TYPE_GCS:
                 # Proof of life for the data-link failsafe, on both clocks (offboard.py).
                 self._gcs_heartbeat = (self.time_us * 1e-6, time.monotonic())
+        elif t == "SETUP_SIGNING":
+            self._setup_signing(link, m)
         elif t == "TIMESYNC" and m.tc1 == 0:
             link.queue(mavlink2.MAVLink_timesync_message(self.time_us * 1000, m.ts1))
         elif t == "PING" and m.target_system == 0:
@@ -1033,6 +1122,8 @@ class AutopilotNode:
             kind = r.kind
             if kind == KIND_IMU:
                 self._last_sensor_wall = time.monotonic()  # link timer
+                if self.sensor_watch.lost:
+                    self._sensors_back()
                 self._on_imu(r)
             elif kind == KIND_GNSS:
                 self._on_gnss(r)
@@ -1040,6 +1131,40 @@ class AutopilotNode:
                 self._truth = r
             elif kind == KIND_BATTERY:
                 self._on_battery(r)
+            elif kind == KIND_RESTART:
+                self._sensors_restarted(r)
+
+    # ---- the sensor source's life (link timers: wall time) ---------------------------------
+    def _watch_sensors(self, now: float) -> None:
+        """No sensor sample for a wall second or more: lost (said once), or a paused source."""
+        silent_s = self.sensor_watch.check(now, self._last_sensor_wall if self.ticks else None,
+                                           self.hal.beats)
+        if silent_s is not None:
+            print(f"autopilot: no sensor data for {silent_s:.1f} s ({self.hal.describe()}, "
+                  f"clock stopped at t={self.time_us * 1e-6:.3f} s): sensors lost; serving "
+                  "ground stations, waiting for the simulator", file=sys.stderr, flush=True)
+            self.statustext("Sensors lost: no data from the simulator",
+                            mavlink2.MAV_SEVERITY_CRITICAL)
+            # A dead IMU as on real hardware: unhealthy in SYS_STATUS, arming refused.
+            self.commander.health = dataclasses.replace(
+                self.commander.health, gyro_ok=False, accel_ok=False, mag_ok=False,
+                baro_ok=False, gps_ok=False, estimator_ok=False)
+        if self.sensor_watch.lost:
+            for link in (self.gcs, self.api):
+                link.queue(telemetry.sys_status(self.snapshot()))
+
+    def _sensors_back(self) -> None:
+        silent_s = self.sensor_watch.back(time.monotonic())
+        print(f"autopilot: sensor data again after {silent_s:.1f} s", file=sys.stderr,
+              flush=True)
+        self.statustext(f"Sensors back after {silent_s:.0f} s", mavlink2.MAV_SEVERITY_NOTICE)
+
+    def _sensors_restarted(self, r) -> None:
+        """A new simulator: whatever flew before is gone, start afresh on its samples."""
+        print(f"autopilot: sensor clock went back {r.backstep_us * 1e-6:.3f} s: a new "
+              "simulator; flight stack restarted, parameters kept", file=sys.stderr, flush=True)
+        self._restart_flight_stack()
+        self.statustext("New simulator: flight stack restarted", mavlink2.MAV_SEVERITY_NOTICE)
 
     def _receive_sensors(self, max_reads: int = 1_000_000) -> bool:
         """Read the hardware and run on what came; True if anything did."""
@@ -1102,9 +1227,15 @@ class AutopilotNode:
                     # No simulated time is passing (simulator absent or waiting): keep the
                     # links alive on wall time — a link timer, and the udpout first word.
                     last_hello = now
+                    self._watch_sensors(now)
                     for link in links:
                         link.send(telemetry.heartbeat(self.snapshot()))
         finally:
+            try:
+                self.signing.save()
+            except OSError as exc:
+                print(f"autopilot: signing timestamp not saved: {exc}", file=sys.stderr,
+                      flush=True)
             self.logs.close()
             self.gcs.close()
             self.api.close()

@@ -7,10 +7,9 @@ with every other file we read.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
+from autopilot.mission.persistence import write_json_atomic
 from quadsitl.paramspec import ParamError, ParamStore
 
 
@@ -19,19 +18,11 @@ class ParamFile:
         self.path = Path(directory) / "parameters.json"
 
     def save(self, store: ParamStore) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".parameters.")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump({"version": 1, "parameters": store.values()}, f, indent=1,
-                          sort_keys=True)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        """Old file or new one after a crash at any point, never a torn one: temporary file,
+        fsync, rename, fsync of the directory (the rename itself must reach the disk)."""
+        values = store.values()
+        write_json_atomic(str(self.path), {"parameters": dict(sorted(values.items())),
+                                           "version": 1})
 
     def load_into(self, store: ParamStore) -> bool:
         """Apply the file's values; False if there is no file. ParamError names what is wrong."""

@@ -41,6 +41,7 @@ class PilotInputs:
         self.posctl = PositionControlTask(manual, pos_params)
         self.altctl = AltitudeControlTask(manual, pos_params)
         self._text_throttle = TextThrottle(1.0)
+        self.refused = 0   # setpoints refused (the link's bad-value count)
         self.set_params(offboard, manual, pos_params, att_params)
 
     def set_params(self, offboard: OffboardParams, manual: ManualControlParams, pos_params,
@@ -75,6 +76,7 @@ class PilotInputs:
                                         self.limits)
         if self.offboard.on_setpoint(sp, now_s, wall_s):
             return None
+        self.refused += 1
         return sp.reason if self._text_throttle.allow(sp.reason, now_s) else None
 
     # ---- modes ---------------------------------------------------------------------------

@@ -66,6 +66,8 @@ class Snapshot:
     ekf_ratios: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)  # vel, pos_h, pos_v, mag, hagl
     pos_std_h_m: float = 0.0
     pos_std_v_m: float = 0.0
+    errors_comm: int = 0              # refused incoming frames, all links (autopilot.link_health)
+    drop_rate_comm: int = 0           # c%: their share over the last report interval
 
     @property
     def time_boot_ms(self) -> int:
@@ -114,7 +116,7 @@ def sys_status(s: Snapshot) -> mavlink2.MAVLink_sys_status_message:
         health |= PREARM_CHECK
     return mavlink2.MAVLink_sys_status_message(
         present, enabled, health, 0, _u16(s.battery_v * 1000), _i16(s.battery_a * 100),
-        s.battery_pct, 0, 0, 0, 0, 0, 0)
+        s.battery_pct, s.drop_rate_comm, s.errors_comm, 0, 0, 0, 0)
 
 
 def extended_sys_state(s: Snapshot) -> mavlink2.MAVLink_extended_sys_state_message:
@@ -236,6 +238,12 @@ def controller_values(report) -> list[tuple[str, float]]:
 def named_value_float(time_boot_ms: int, name: str, value: float
                       ) -> mavlink2.MAVLink_named_value_float_message:
     return mavlink2.MAVLink_named_value_float_message(time_boot_ms, name.encode()[:10], value)
+
+
+def named_value_int(time_boot_ms: int, name: str, value: int
+                    ) -> mavlink2.MAVLink_named_value_int_message:
+    return mavlink2.MAVLink_named_value_int_message(time_boot_ms & 0xFFFFFFFF, name.encode()[:10],
+                                                    max(-2**31, min(2**31 - 1, int(value))))
 
 
 def command_ack(command: int, result: int, target_system: int, target_component: int,

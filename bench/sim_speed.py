@@ -21,10 +21,10 @@ from pymavlink.dialects.v20 import common as mavlink2
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
+from bench.flight import bench_instance  # noqa: E402
 from quadsitl.airframe import load_airframe  # noqa: E402
 from simulator.dynamics import IU_CMD, IU_EFF, Stepper, resting_state  # noqa: E402
 
-INSTANCE = 90
 TICK_HZ = 250.0
 
 
@@ -47,16 +47,17 @@ def physics_steps_per_s(seconds: float, compiled: bool = True) -> float:
 
 def lockstep_round_trips_per_s(seconds: float, core: int | None) -> tuple[float, float]:
     """(round trips per wall second, simulated seconds per wall second)."""
-    port = 4560 + INSTANCE
+    instance = bench_instance()
+    port = 4560 + instance
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
     sock.settimeout(10.0)
     pin = ["taskset", "-c", str(core)] if core is not None else []
     if core is not None:
         os.sched_setaffinity(0, {core})
-    sim = subprocess.Popen(pin + [sys.executable, "-m", "simulator", "--instance", str(INSTANCE),
+    sim = subprocess.Popen(pin + [sys.executable, "-m", "simulator", "--instance", str(instance),
                                   "--speed", "max", "--quiet"], cwd=REPO)
-    mav = mavlink2.MAVLink(None, srcSystem=1 + INSTANCE, srcComponent=1)
+    mav = mavlink2.MAVLink(None, srcSystem=1 + instance, srcComponent=1)
     controls = [0.0] * 16
     trips = 0
     first_us = last_us = None

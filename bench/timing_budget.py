@@ -2,9 +2,10 @@
 period, for each controller (QS_CTRL 0 pid, 1 composite, 2 nmpc), so a user can tell whether
 the flight stack fits a companion computer.
 
-Flies bench/stack_speed.py's standard flight (takeoff to 5 m, hold, land; lockstep,
+Flies the bench's standard mission (bench/bench_120s.plan, bench/flight.py; lockstep,
 ``--speed max``, EKF on) once per controller and reads the table the autopilot prints at exit
 (its perf counters: one ``perf_counter`` stamp between stages, ``AutopilotNode.timing_rows``).
+``python bench/suite.py`` prints the same rows among everything else.
 Prints per loop its period and p50 / p99 / max compute in µs and p99 as % of the period, the
 three controllers side by side, the machine, and what the instrumentation itself costs.
 
@@ -27,11 +28,9 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-from bench.stack_speed import flight  # noqa: E402
-from quadsitl.perf import parse_budget_table  # noqa: E402
+from bench import mission  # noqa: E402
+from bench.flight import CONTROLLERS, fly_plan  # noqa: E402
 
-CONTROLLERS = (("pid", 0), ("composite", 1), ("nmpc", 2))
-CONTROL_ROW = "controller update (answer path)"
 # What the stage counters add per cycle to the cycle/answer counters the node had before:
 # perf_counter stamps (four between stages, one before each read) and list appends (input,
 # predict, controller, output, fusion, telemetry, and the outer loop every 2nd cycle).
@@ -75,17 +74,12 @@ def instrumentation_cost_us(n: int = 200_000) -> tuple[float, float]:
     return (best[1] - loop) / n * 1e6, (best[2] - loop) / n * 1e6
 
 
-def run(name: str, ctrl: int, hold_s: float) -> dict:
-    r = flight((), ap_args=("--param", f"QS_CTRL={ctrl}"), hold_s=hold_s)
-    rows = parse_budget_table(r["ap_out"])
-    if not rows:
+def run(name: str, ctrl: int, quick: bool) -> dict:
+    r = fly_plan(mission.load(quick), ctrl)
+    if not r["budget"]:
         raise RuntimeError(f"{name}: no timing table in the autopilot's output:\n"
                            f"{r['ap_out'][-2000:]}")
-    table = {}
-    for row in rows:
-        key = CONTROL_ROW if row["loop"].startswith("controller (") else row["loop"]
-        table[key] = row
-    return {"controller": name, "rtf": r["rtf"], "sim_s": r["sim_s"], "rows": table}
+    return {"controller": name, "rtf": r["rtf"], "sim_s": r["sim_s"], "rows": r["budget"]}
 
 
 def cell(row: dict | None) -> str:
@@ -133,14 +127,15 @@ def print_table(results: list[dict]) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="5 s hold instead of 30 s")
+    ap.add_argument("--quick", action="store_true",
+                    help="the short mission (takeoff, one leg, land) instead of the 120 s one")
     ap.add_argument("--json", metavar="OUT", help="write the results as JSON here")
     args = ap.parse_args()
-    hold_s = 5.0 if args.quick else 30.0
     print(f"machine: {machine()}")
     started = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
-    results = [run(name, ctrl, hold_s) for name, ctrl in CONTROLLERS]
-    print(f"flights: takeoff to 5 m, {hold_s:.0f} s hold, land; lockstep --speed max; "
+    results = [run(name, ctrl, args.quick) for name, ctrl in CONTROLLERS]
+    flown = "the short mission" if args.quick else "the standard mission"
+    print(f"flights: {flown} ({os.path.basename(mission.PLAN_PATH)}); lockstep --speed max; "
           f"started {started}; speed "
           + ", ".join(f"{r['controller']} {r['rtf']:.1f}× real time" for r in results))
     print(f"machine at the end: {machine()}")
@@ -165,7 +160,7 @@ def main() -> int:
           f"{extra / pid_cycle * 100:.2f} % of the pid cycle p50 ({pid_cycle:.0f} us)")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"machine": machine(), "hold_s": hold_s, "results": results,
+            json.dump({"machine": machine(), "quick": args.quick, "results": results,
                        "instrumentation_us_per_cycle": extra}, f, indent=1)
     return 0
 

@@ -115,6 +115,15 @@ def _vec(row: dict, key: str, k: int) -> list[float]:
     return [math.nan if x is None else float(x) for x in v]
 
 
+def _attitude_sp(row: dict) -> list[float]:
+    """The attitude setpoint of a /control/cascade row: the cascade's own field, or (a status
+    logged generically) the composite's Euler setpoint."""
+    if "rpy_sp_rad" in row:
+        return _vec(row, "rpy_sp_rad", 3)
+    comp = (row.get("cascade") or {}).get("composite") or {}
+    return _vec(comp, "euler_sp_rad", 3)
+
+
 def _changes(rows: list[dict], key: str) -> list[tuple[float, str]]:
     """(t_s, value) wherever ``key`` takes a new value."""
     out, last = [], None
@@ -160,7 +169,7 @@ def _from_contents(path: str, log: LogContents) -> FlightData:
     t = [r["t_s"] for r in cas]
     fd.pos_sp_ned_m = Series.of(t, [_vec(r.get("trajectory") or {}, "pos_ned_m", 3)
                                     for r in cas], 3)
-    fd.rpy_sp_rad = Series.of(t, [_vec(r, "rpy_sp_rad", 3) for r in cas], 3)
+    fd.rpy_sp_rad = Series.of(t, [_attitude_sp(r) for r in cas], 3)
     fd.motor_cmd = Series.of(t, [_vec(r, "motor_cmd", 4) for r in cas], 4)
     fd.modes = _changes(cas, "mode")
     fd.controllers = _changes(cas, "controller")

@@ -50,7 +50,6 @@ NAN = float("nan")
 MASK_POS_VEL_ACC_YAW = 0b0000_1000_0000_0000
 # SET_ATTITUDE_TARGET type_mask: the three body rates ignored, attitude and thrust used.
 MASK_ATTITUDE_THRUST = 0b0000_0111
-HANDOVER_S = 0.1                  # PID after an attitude kick before QS_CTRL is restored
 FORCE_DISARM_MAGIC = 21196        # MAV_CMD_COMPONENT_ARM_DISARM param2: disarm in the air
 LINK_TYPES = {"HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "SYS_STATUS", "COMMAND_ACK",
               "STATUSTEXT", "HOME_POSITION", "EXTENDED_SYS_STATE", "NAMED_VALUE_FLOAT"}
@@ -371,19 +370,13 @@ class ScriptedFlight:
 
     def attitude_kick(self, rpy_rad, hold_pos_ned_m, yaw_after_rad: float = 0.0,
                       tol_rad: float = math.radians(1.0), max_kick_s: float = 1.0,
-                      recover_s: float = 6.0, name: str = "kick",
-                      controller: int = 0) -> Segment:
-        """Fly the attitude ``rpy_rad`` (attitude stage of the cascade) until reached within
-        ``tol_rad`` (or ``max_kick_s``), then release to position hold at ``hold_pos_ned_m``:
-        the recovery from that attitude is what the controller in charge flies. The segment
-        starts at the release (``info['kick_t0_s']`` when the kick began).
-
-        With ``controller`` ≠ 0 (the vehicle's QS_CTRL), the kick is flown with QS_CTRL = 0
-        and the controller is selected again ``HANDOVER_S`` after the release: the autopilot
-        stops (AttributeError in ControllerRegistry._report) when an OFFBOARD attitude target
-        is flown while the NMPC or the composite is selected."""
-        if controller:
-            self.set_param("QS_CTRL", 0)
+                      recover_s: float = 6.0, name: str = "kick") -> Segment:
+        """Fly the attitude ``rpy_rad`` until reached within ``tol_rad`` (or ``max_kick_s``),
+        then release to position hold at ``hold_pos_ned_m``: the recovery from that attitude
+        is what the controller in charge flies. The segment starts at the release
+        (``info['kick_t0_s']`` when the kick began). The vehicle's QS_CTRL flies the kick if
+        it flies attitude targets (the composite), else the cascade's attitude stage does
+        (under the NMPC) and the NMPC takes over at the release."""
         att = AttitudeTarget(tuple(rpy_rad), self.level_thrust(rpy_rad))
         t_kick = self.t_s
 
@@ -394,14 +387,7 @@ class ScriptedFlight:
         self.fly(lambda t: att, max_kick_s, until=reached)
         seg = self.begin(name, kick_t0_s=t_kick, rpy_rad=tuple(rpy_rad),
                          hold_pos_ned_m=tuple(hold_pos_ned_m), yaw_sp_rad=yaw_after_rad)
-        if controller:
-            # The position setpoint must have ended the attitude override (next outer-loop
-            # run, 8 ms) before the other controller is selected again; 0.1 s leaves margin
-            # for a loaded host (the GCS link is read between lockstep samples).
-            self.hold(hold_pos_ned_m, HANDOVER_S, yaw_after_rad)
-            self.set_param("QS_CTRL", controller)
-            seg.info["handover_t_s"] = self.t_s
-        self.hold(hold_pos_ned_m, recover_s - (self.t_s - seg.t0_s), yaw_after_rad)
+        self.hold(hold_pos_ned_m, recover_s, yaw_after_rad)
         self.end(seg)
         return seg
 
@@ -418,10 +404,11 @@ class ScriptedFlight:
 
 
 # ---- one scripted flight, start to record ------------------------------------------------
-def run_flight(name: str, script, config: SitlConfig, takeoff_alt_m: float = 5.0,
+def run_flight(name: str, script, config: SitlConfig, takeoff_alt_m: float | None = 5.0,
                keep_log_dir: str | None = None) -> FlightRecord:
-    """Start a vehicle, take off to ``takeoff_alt_m``, enter OFFBOARD at the hover point,
-    run ``script(flight)``, disarm, stop, and read the flight log back — or, with
+    """Start a vehicle, take off to ``takeoff_alt_m`` (None: arm where it is, e.g. on the
+    simulator's holding stand), enter OFFBOARD there, run ``script(flight)``, disarm, stop,
+    and read the flight log back — or, with
     ``keep_log_dir``, keep the log there unread (``FlightRecord.load`` reads it): reading
     it holds the GIL for long stretches, which would stall another flight's setpoint stream
     in the same process."""
@@ -433,7 +420,11 @@ def run_flight(name: str, script, config: SitlConfig, takeoff_alt_m: float = 5.0
         with SitlVehicle(config) as v:
             # Ground truth often enough to pace a time-varying setpoint (see the module doc).
             v.set_sim_param("SIM_TRUTH_RATE", 100.0)
-            v.take_off(takeoff_alt_m, settle_s=1.0)
+            if takeoff_alt_m is None:
+                v.arm()
+                v.wait(lambda: v.last.get("LOCAL_POSITION_NED"), 30.0, "a local position")
+            else:
+                v.take_off(takeoff_alt_m, settle_s=1.0)
             f = ScriptedFlight(v)
             f.enter_offboard()
             script(f)

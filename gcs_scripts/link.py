@@ -8,6 +8,11 @@ URLs: pymavlink's ``udpin:HOST:PORT`` (bind and wait), ``udpout:HOST:PORT`` (sen
 ``udp://[HOST]:PORT`` (bind, empty host = all interfaces), ``udpin://``, ``udpout://``,
 ``tcp://``/``tcpout://`` and ``tcpin://``. We speak MAVLink 2 (the mission and fence
 protocols need its extension fields) with the common dialect, as PX4 does.
+
+With a signing key (``connect(..., signing_key=)`` or, for every connection of a tool,
+``--signing-key`` through ``use_signing_key``) everything we send is signed (MAVLink 2
+signing, timestamps from the wall clock as the spec asks of a ground station); what the vehicle
+sends is taken signed or not, so the same tool talks to a vehicle before and after its key is set.
 """
 from __future__ import annotations
 
@@ -22,6 +27,15 @@ MAV_AUTOPILOT_INVALID = 8
 MAV_COMP_ID_MISSIONPLANNER = 190
 MAV_RESULT_IN_PROGRESS = 5
 HEARTBEAT_PERIOD_S = 1.0   # MAVLink's recommended 1 Hz; vehicles time a GCS out after a few s
+
+
+_default_signing_key: bytes | None = None
+
+
+def use_signing_key(key: bytes | None) -> None:
+    """Sign every later ``connect`` that names no key itself (the tools' ``--signing-key``)."""
+    global _default_signing_key
+    _default_signing_key = key
 
 
 class LinkError(Exception):
@@ -137,9 +151,10 @@ def _is_vehicle(m) -> bool:
 
 def connect(url: str, timeout_s: float = 10.0, source_system: int = 255,
             source_component: int = MAV_COMP_ID_MISSIONPLANNER,
-            target_system: int | None = None) -> Link:
+            target_system: int | None = None, signing_key: bytes | None = None) -> Link:
     """Open ``url`` and wait up to ``timeout_s`` for a vehicle's HEARTBEAT (sending ours at 1 Hz,
-    which is how a vehicle on a ``udpout`` link learns where to answer)."""
+    which is how a vehicle on a ``udpout`` link learns where to answer). ``signing_key``: 32
+    bytes to sign with (default the one given to ``use_signing_key``, if any)."""
     device, binds = pymavlink_device(url)
     try:
         # No dialect argument: that would switch pymavlink's process-wide module (and MAVLink 1
@@ -152,6 +167,12 @@ def connect(url: str, timeout_s: float = 10.0, source_system: int = 255,
     conn.mav = mavlink2.MAVLink(conn, srcSystem=source_system, srcComponent=source_component)
     conn.mav.robust_parsing = True
     conn.WIRE_PROTOCOL_VERSION = "2.0"   # stops pymavlink's auto-switch from touching globals
+    key = signing_key if signing_key is not None else _default_signing_key
+    if key is not None:
+        if len(key) != 32:
+            conn.close()
+            raise LinkError(f"a MAVLink signing key has 32 bytes, got {len(key)}")
+        conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=lambda mav, mid: True)
     link = Link(conn, url)
     hb = link.recv("HEARTBEAT", timeout_s, lambda m: _is_vehicle(m) and (
         target_system is None or m.get_srcSystem() == target_system))

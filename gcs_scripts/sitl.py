@@ -191,13 +191,17 @@ class SitlVehicle:
         """A SIM_* parameter (faults, wind, disturbances) on the simulator's control link."""
         self.control.set_param(name, value)
 
-    def take_off(self, alt_m: float = 5.0, settle_s: float = 2.0, timeout_s: float = 120.0):
-        """Wait for pre-arm, arm, take off to ``alt_m`` above home, hover ``settle_s``."""
+    def arm(self, timeout_s: float = 120.0) -> None:
+        """Wait for the pre-arm checks to pass, then arm."""
         bit = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
         self.wait(lambda: (s := self.last.get("SYS_STATUS")) is not None
                   and s.onboard_control_sensors_health & bit, timeout_s, "pre-arm checks")
         if self.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
             raise SitlError("arming refused")
+
+    def take_off(self, alt_m: float = 5.0, settle_s: float = 2.0, timeout_s: float = 120.0):
+        """Wait for pre-arm, arm, take off to ``alt_m`` above home, hover ``settle_s``."""
+        self.arm(timeout_s)
         if self.command(mavlink2.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN,
                         self.home_alt_m() + alt_m) != 0:
             raise SitlError("takeoff refused")

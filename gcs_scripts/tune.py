@@ -1,6 +1,6 @@
 """Automatic gain tuning over real SITL flights (issue #8, seed 002's procedure):
 
-    python -m gcs_scripts.tune --method zn|ga|de --loops rollrate,pitchrate,z \\
+    python -m gcs_scripts.tune --method zn|ga|de --loops rollrate,pitchrate,z,roll \\
         [--out FILE.params] [--state STATE.json] [--report FILE.md] [--budget N] [--seed S]
         [--quick] [--cost itae|lsq] [--zn-rule pid|pi|pd|p] [--popsize M] [--workers W]
 
@@ -9,9 +9,12 @@ For each loop:
 1. **Ziegler–Nichols**: I = D = 0 on the loop, P raised flight by flight (bracketing ×2, then
    geometric bisection; ``tuning.zn.UltimateGainSearch``) until a kick from the simulator
    (SIM_DIST_* for a few tens of ms) leaves a sustained oscillation (``tuning.oscillation``):
-   the ultimate gain Ku and period Tu, then seed 002's table for the ZN gains. A loop whose
-   parameters cannot reach Ku (its maximum gain stays stable) says so; the search box is then
-   built around the vehicle's default gains instead.
+   the ultimate gain Ku and period Tu, then seed 002's table for the ZN gains. The outer
+   loops (z, roll) are stable up to their parameters' maximum, so their Ku and Tu come from
+   one relay-feedback flight instead (the vehicle's QS_RLY_* relay in place of P; Åström and
+   Hägglund's method, autopilot/control/relay.py), and ZN gains beyond the bounds are clamped
+   and say so. A loop without Ku says so; the search box is then built around the vehicle's
+   default gains instead.
 2. ``--method de`` / ``ga``: scipy's differential evolution (``ga``: its rand1bin strategy with
    a larger population, the closest maintained GA-like setting; no hand-written GA) minimises
    the ITAE (or least squares) of the response to a step disturbance over the box ZN × [0.3, 2]
@@ -47,6 +50,7 @@ from gcs_scripts.tuning.cost import COSTS, improvement_pct
 from gcs_scripts.tuning.loops import Loop, parse_loops, search_box
 from gcs_scripts.tuning.oscillation import Oscillation
 from gcs_scripts.tuning.sitl_flights import (FlightError, probe_flight, rate_step_flight,
+                                             relay_flight,
                                              step_flight)
 from gcs_scripts.tuning.state import StateError, TuneState, evaluation_key
 from gcs_scripts.tuning.zn import RULES, PidGains, UltimateGainSearch, zn_gains
@@ -112,6 +116,13 @@ class Runner:
         return self._cached(key, lambda: probe_flight(loop, gain, cond),
                             {"kind_of": "probe", "loop": loop.name, "gain": gain})
 
+    def relay(self, loop: Loop, cond: dict) -> dict:
+        r = loop.relay
+        key = evaluation_key("relay", loop.name, {r.amp_param: r.amplitude,
+                                                  r.hyst_param: r.hysteresis}, cond)
+        return self._cached(key, lambda: relay_flight(loop, cond),
+                            {"kind_of": "relay", "loop": loop.name, "gain": math.nan})
+
     def step(self, loop: Loop, params: dict, cond: dict, label: str = "") -> dict:
         key = evaluation_key("step", loop.name, params, cond)
         fly = rate_step_flight if loop.excitation.kind == "rate_doublet" else step_flight
@@ -156,7 +167,29 @@ def _osc(rec: dict) -> Oscillation:
                        rec["ratio_per_period"], rec["amplitude"], rec["half_cycles"])
 
 
+def _relay_ultimate(run: Runner, loop: Loop, cond: dict, rule: str) -> dict:
+    """Ku and Tu from one relay flight (loops whose parameters cannot reach Ku)."""
+    with tqdm(total=1, desc=f"{loop.name} relay", unit="flight", leave=True,
+              file=sys.stderr) as bar:
+        rec = run.relay(loop, cond)
+        bar.update(1)
+    ku, tu = rec.get("ku", math.nan), rec.get("period_s", math.nan)
+    found = "failed" not in rec and rec.get("kind") in ("sustained", "growing", "decaying") \
+        and math.isfinite(ku) and math.isfinite(tu) and ku > 0 and tu > 0
+    reason = "" if found else rec.get("failed", f"no limit cycle ({rec.get('kind')})")
+    top = loop.max_effective().kp
+    notes = [f"Ku by relay feedback (QS_RLY_*: ±{loop.relay.amplitude:g} in place of the P "
+             f"term): limit cycle of amplitude {rec.get('amplitude', math.nan):.4g}, "
+             f"Ku = 4d/(πa); the parameters reach at most P = {top:g}"]
+    return {"found": found, "ku": ku, "tu": tu, "bracket": [math.nan, math.nan],
+            "reason": reason, "rule": rule, "probes": [rec], "notes": notes,
+            "method": "relay"}
+
+
 def ziegler_nichols(run: Runner, loop: Loop, cond: dict, rule: str, quick: bool) -> dict:
+    if loop.relay is not None:
+        out = _relay_ultimate(run, loop, cond, rule)
+        return _zn_finish(loop, out, rule)
     top = loop.max_effective().kp
     if quick:
         search = UltimateGainSearch(min(loop.probe_start * 10, top), top, factor=2.0,
@@ -175,15 +208,21 @@ def ziegler_nichols(run: Runner, loop: Loop, cond: dict, rule: str, quick: bool)
             bar.update(1)
     u = search.result()
     out = {"found": u.found, "ku": u.ku, "tu": u.tu, "bracket": list(u.bracket),
-           "reason": u.reason, "rule": rule, "probes": probes, "notes": []}
+           "reason": u.reason, "rule": rule, "probes": probes, "notes": [],
+           "method": "P raised to the ultimate gain"}
+    return _zn_finish(loop, out, rule)
+
+
+def _zn_finish(loop: Loop, out: dict, rule: str) -> dict:
+    """Seed 002's table on Ku and Tu, as the parameters can fly it."""
     if loop.i is None and loop.d is None and rule != "p":
         out["notes"].append(f"{loop.name} has P only: rule P used instead of {rule.upper()}")
         out["rule"] = rule = "p"
     if loop.i and loop.probe_params(1.0)[loop.i] > 0:
         out["notes"].append(f"{loop.i} cannot be 0 on this vehicle: the probes flew its minimum "
                             f"{loop.probe_params(1.0)[loop.i]:g}")
-    if u.found:
-        g = zn_gains(u.ku, u.tu, rule)
+    if out["found"]:
+        g = zn_gains(out["ku"], out["tu"], rule)
         params, notes = loop.to_params(g)
         out.update(gains=list(g.as_tuple()), params=params,
                    flown=list(loop.effective(params).as_tuple()))
@@ -253,10 +292,15 @@ def _result(rec: dict) -> dict:
 
 
 def describe(loop: Loop) -> str:
-    e = loop.excitation
-    probe = (f"Ku probes: P only, kicked by {e.dist_param} = {e.kick_value:g} for "
-             f"{e.kick_s * 1000:g} ms in hover, {e.probe_signal} watched for "
-             f"{e.probe_window_s:g} s")
+    e, r = loop.excitation, loop.relay
+    if r is not None:
+        probe = (f"Ku by relay feedback: {r.amp_param} = ±{r.amplitude:g} (hysteresis "
+                 f"{r.hyst_param} = {r.hysteresis:g}) in place of {loop.p} in hover, the limit "
+                 f"cycle of {r.signal} measured over {r.record_s:g} s after {r.settle_s:g} s")
+    else:
+        probe = (f"Ku probes: P only, kicked by {e.dist_param} = {e.kick_value:g} for "
+                 f"{e.kick_s * 1000:g} ms in hover, {e.probe_signal} watched for "
+                 f"{e.probe_window_s:g} s")
     if e.kind == "rate_doublet":
         return (f"{probe}; tuning flights: OFFBOARD body-rate doublet 0 → +{e.step_value:g} → "
                 f"−{e.step_value:g} → 0 rad/s, {e.step_s:g} s per step, cost summed over the "

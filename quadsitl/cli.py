@@ -69,7 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="start simulator + autopilot and wait for ground stations")
     _add_vehicle_options(run, "1")
-    run.add_argument("--count", type=int, default=1, help="number of vehicles (default 1)")
+    run.add_argument("--count", type=int, default=1,
+                     help="number of vehicles (default 1); with more processes than cores, "
+                          "each vehicle's two processes share one core")
     run.add_argument("--storage-dir", default=".quadsitl", metavar="DIR",
                      help="parameters and missions persist in DIR/instance-I (default .quadsitl)")
     run.add_argument("--foxglove", type=_port, nargs="?", const=FOXGLOVE_PORT, default=None,
@@ -140,16 +142,30 @@ def vehicle_log_dir(args, i: int) -> str | None:
     return args.log_dir
 
 
-def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extra=()
-                  ) -> list[subprocess.Popen]:
+def fleet_cores(count: int) -> list[int | None]:
+    """The core each of ``count`` vehicles runs on (None: free). A lockstep pair busy-polls
+    for its partner when it has a core to spare; with more processes than cores that spinning
+    takes the time the partners need (measured: 2 vehicles unpinned 5.9× aggregate, each pair
+    on its own core 19.5×), so then each pair shares one core, where neither spins."""
+    cpus = sorted(os.sched_getaffinity(0))
+    if count <= 1 or 2 * count <= len(cpus):
+        return [None] * count
+    return [cpus[k % len(cpus)] for k in range(count)]
+
+
+def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extra=(),
+                  core: int | None = None) -> list[subprocess.Popen]:
     """Start vehicle ``i``: the autopilot first (it binds, PX4 style), then the simulator.
-    ``*_out``: a file for the process's stdout and stderr (default: inherit ours)."""
+    ``*_out``: a file for the process's stdout and stderr (default: inherit ours); ``core``:
+    both processes on that core only (set before they start, so they see it at once)."""
     sim_cmd, ap_cmd = vehicle_commands(args, i)
+    pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
     procs = []
     try:
         for cmd, extra, out in ((ap_cmd, ap_extra, ap_out), (sim_cmd, sim_extra, sim_out)):
             procs.append(subprocess.Popen(cmd + list(extra), stdout=out,
-                                          stderr=None if out is None else subprocess.STDOUT))
+                                          stderr=None if out is None else subprocess.STDOUT,
+                                          preexec_fn=pin))
     except OSError:
         stop_processes(procs)
         raise
@@ -177,9 +193,10 @@ def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0,
 
 def run(args) -> int:
     procs: list[subprocess.Popen] = []
+    cores = fleet_cores(args.count)
     for k in range(args.count):
         i = args.instance + k
-        procs += start_vehicle(args, i)
+        procs += start_vehicle(args, i, core=cores[k])
         print(f"vehicle {i}: system id {1 + i}\n"
               f"  QGroundControl: UDP 14550 (autoconnects; the vehicle sends from 127.0.0.1:{18570 + i})\n"
               f"  MAVSDK:         udpin://0.0.0.0:{14540 + i}\n"

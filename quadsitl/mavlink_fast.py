@@ -183,9 +183,12 @@ CODECS = {c.msg_id: c for c in (HIL_SENSOR, HIL_ACTUATOR_CONTROLS, HIL_GPS,
 
 def split_frames(data: bytes) -> list[tuple[int, int, int]] | None:
     """(start, end, msgid) of each frame if ``data`` is a clean sequence of unsigned MAVLink 2
-    frames whose CRCs check out for the fast ids; None otherwise (the caller falls back)."""
+    frames whose CRCs and lengths check out for the fast ids; None otherwise (the caller
+    falls back)."""
     frames = []
     i, n = 0, len(data)
+    if not n:
+        return None  # an empty datagram: the caller counts it
     while i < n:
         if data[i] != STX_V2 or i + HEADER_LEN + 2 > n or data[i + 2] != 0:
             return None  # not v2, truncated, or signed / unknown incompatibility flags
@@ -196,8 +199,8 @@ def split_frames(data: bytes) -> list[tuple[int, int, int]] | None:
         codec = CODECS.get(mid)
         if codec is not None:
             crc = mcrf4xx(codec.crc_extra_byte, mcrf4xx(data[i + 1:end - 2]))
-            if crc != (data[end - 2] | (data[end - 1] << 8)):
-                return None
+            if crc != (data[end - 2] | (data[end - 1] << 8)) or data[i + 1] > codec.full_len:
+                return None  # bad CRC or oversized: the caller's slow path counts which
         frames.append((i, end, mid))
         i = end
     return frames

@@ -8,15 +8,40 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from quadsitl.mavlink_fast import CODECS, HEADER_LEN, split_frames
+from fastcrc.crc16 import mcrf4xx
+
+from quadsitl.mavlink_fast import CODECS, HEADER_LEN, STX_V2, split_frames
+from quadsitl.signing import IFLAG_SIGNED, SIGNATURE_LEN
+
+STX_V1 = 0xFE
+HEADER_LEN_V1 = 6
 
 @dataclass
 class LinkCounters:
+    """What came in and what was refused, per category (SYS_STATUS.errors_comm is their sum)."""
     datagrams_in: int = 0
     messages_in: int = 0
-    bad_datagrams: int = 0     # undecodable bytes, bad CRC, truncated frames
-    ignored_messages: int = 0  # well-formed messages the simulator has no use for
+    bad_datagrams: int = 0     # datagrams with anything refused by the framing checks below
+    # Framing, counted here: one per bad frame (a run of stray bytes counts once).
+    bad_crc: int = 0           # garbage bytes, bad CRC, unknown incompatibility flags
+    truncated: int = 0         # a frame running past its datagram's end, empty datagrams
+    oversized: int = 0         # a payload longer than its message's definition
+    unknown_id: int = 0        # a message id the dialect does not define
+    # Messages, counted by their receivers:
+    bad_values: int = 0        # NaN/inf/out-of-range fields a handler refused
+    wrong_target: int = 0      # addressed to another system (MAVLink routing: not ours)
+    # Signing (quadsitl.signing), counted here:
+    unsigned: int = 0
+    bad_signature: int = 0
+    replay: int = 0
+    ignored_messages: int = 0  # well-formed messages the receiver has no use for
     datagrams_out: int = 0
+
+    REJECTIONS = ("bad_crc", "truncated", "oversized", "unknown_id", "bad_values",
+                  "wrong_target", "unsigned", "bad_signature", "replay")
+
+    def rejected(self) -> int:
+        return sum(getattr(self, name) for name in self.REJECTIONS)
 
 
 def parse_endpoint(text: str) -> tuple[str, str, int]:
@@ -61,8 +86,10 @@ class MavlinkUdp:
         self._poller = select.poll()
         self._poller.register(self.sock, select.POLLIN)
         self._dialect = dialect
+        self._map = dialect.mavlink_map
         self.mav = dialect.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._parser = self._new_parser()
+        self.signing = None   # quadsitl.signing.Signing once the owner attaches one
         self._default_peer = default_peer
         self._multi = multi_peer
         self.peers: dict[tuple[str, int], float] = {}
@@ -104,7 +131,11 @@ class MavlinkUdp:
         """Pack a message into the pending datagram (MAVLink allows several per datagram)."""
         if not self._pending:
             self._pending_since = time.monotonic()
-        self._pending += msg.pack(self.mav)
+        mav = self.mav
+        self._pending += msg.pack(mav)
+        # pymavlink's send() advances the sequence, pack() does not: without this every
+        # message would carry the same number and a ground station count them all as lost
+        mav.seq = (mav.seq + 1) % 256
 
     def queue_fast(self, codec, *values) -> None:
         """As ``queue`` for a hot-path message (quadsitl.mavlink_fast), from its field values
@@ -145,6 +176,9 @@ class MavlinkUdp:
     def receive(self, max_datagrams: int = 1_000_000) -> list:
         """Messages of up to ``max_datagrams`` datagrams waiting on the socket (non-blocking)."""
         out = []
+        counters = self.counters
+        signing = self.signing
+        strict = signing is not None and signing.required   # unsigned fast frames refused
         for _ in range(max_datagrams):
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -152,47 +186,133 @@ class MavlinkUdp:
                 return out
             except OSError:
                 return out
-            self.counters.datagrams_in += 1
+            counters.datagrams_in += 1
             if self.tap is not None:
                 self.tap("in", data)
-            if self._answer_sender:
+            before = len(out)
+            self.decode_into(data, out, strict)
+            if self._answer_sender and len(out) > before:
+                # Only a sender of something we took becomes a peer: garbage (or a spoofed
+                # source address) must not earn anyone our telemetry.
                 self.peer = addr
                 if self._multi:
                     self.peers[addr] = time.monotonic()
-            frames = split_frames(data)
-            if frames is None:
-                self._decode_slow(data, out)
-                continue
-            for start, end, mid in frames:
-                codec = CODECS.get(mid)
-                if codec is None:
-                    self._decode_slow(data[start:end], out)
-                else:
-                    out.append(codec.decode(data[start + HEADER_LEN:end - 2], data[start + 4],
-                                            data[start + 5], data[start + 6]))
-                    self.counters.messages_in += 1
         return out
 
-    def _decode_slow(self, data: bytes, out: list) -> None:
-        """pymavlink's robust parser, for everything the fast codec does not take."""
-        parser = self._parser
-        try:
-            msgs = parser.parse_buffer(data) or []
-        except Exception:  # pymavlink raises a variety of types on garbage
-            msgs, parser.buf = [], bytearray(b"x")
-        bad = not msgs
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                bad = True
+    def decode_into(self, data: bytes, out: list, strict: bool = False) -> None:
+        """The messages of one datagram onto ``out``, refusals counted; ``strict``: signing
+        is required, so unsigned hot-path frames are refused."""
+        frames = split_frames(data)
+        if frames is None:
+            self._decode_slow(data, out)
+            return
+        counters = self.counters
+        for start, end, mid in frames:
+            codec = CODECS.get(mid)
+            if codec is None:
+                self._decode_slow(data[start:end], out)
+            elif strict:
+                counters.unsigned += 1
             else:
-                self.counters.messages_in += 1
-                out.append(m)
-        if len(parser.buf) - parser.buf_index > 0:
-            # A datagram is self-contained: a torn frame must not poison the next one.
-            bad = True
-            self._parser = self._new_parser()
-        if bad:
-            self.counters.bad_datagrams += 1
+                out.append(codec.decode(data[start + HEADER_LEN:end - 2], data[start + 4],
+                                        data[start + 5], data[start + 6]))
+                counters.messages_in += 1
+
+    def _decode_slow(self, data: bytes, out: list) -> None:
+        """Frame by frame, for everything the fast codec does not take: MAVLink 1 and 2,
+        signed frames, other message ids and anything broken, each refusal counted by kind.
+        A datagram is self-contained: nothing carries over to the next one."""
+        c = self.counters
+        signing = self.signing
+        n = len(data)
+        refused = 0
+        i = 0
+        stray = False   # inside bytes that belong to no frame: count the run once
+        if n == 0:
+            c.truncated += 1
+            refused = 1
+        while i < n:
+            stx = data[i]
+            if stx == STX_V2:
+                hlen = HEADER_LEN
+            elif stx == STX_V1:
+                hlen = HEADER_LEN_V1
+            else:
+                if not stray:
+                    stray = True
+                    c.bad_crc += 1
+                    refused += 1
+                i += 1
+                continue
+            why, end = self._check_frame(data, i, hlen)
+            if why is None:
+                stray = False
+                msg = self._decode_frame(data, i, end, hlen, signing)
+                if msg is not None:
+                    out.append(msg)
+                    c.messages_in += 1
+                i = end
+                continue
+            if why in ("unknown_id", "oversized"):
+                # The CRC could not be checked or did check out: the length is believable.
+                setattr(c, why, getattr(c, why) + 1)
+                refused += 1
+                stray = False
+                i = end
+                continue
+            if not stray:
+                setattr(c, why, getattr(c, why) + 1)
+                refused += 1
+                stray = True   # what follows a broken frame is its remains
+            i += 1
+        if refused:
+            c.bad_datagrams += 1
+
+    def _check_frame(self, data: bytes, i: int, hlen: int) -> tuple[str | None, int]:
+        """(why the frame at ``i`` is refused or None, its end)."""
+        mavlink_map = self._map
+        n = len(data)
+        if i + hlen + 2 > n:
+            return "truncated", n
+        plen = data[i + 1]
+        if hlen == HEADER_LEN:
+            flags = data[i + 2]
+            if flags & ~IFLAG_SIGNED:
+                return "bad_crc", n   # incompatibility flags we do not know: drop (spec)
+            end = i + hlen + plen + 2 + (SIGNATURE_LEN if flags & IFLAG_SIGNED else 0)
+            mid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        else:
+            end = i + hlen + plen + 2
+            mid = data[i + 5]
+        if end > n:
+            return "truncated", n
+        cls = mavlink_map.get(mid)
+        if cls is None:
+            return "unknown_id", end
+        crc_end = i + hlen + plen
+        crc = mcrf4xx(bytes([cls.crc_extra]), mcrf4xx(data[i + 1:crc_end]))
+        if crc != data[crc_end] | (data[crc_end + 1] << 8):
+            return "bad_crc", end
+        if plen > cls.unpacker.size:
+            return "oversized", end
+        return None, end
+
+    def _decode_frame(self, data: bytes, i: int, end: int, hlen: int, signing):
+        """The message of a checked frame, or None if signing refuses it (counted)."""
+        frame = bytearray(data[i:end])
+        try:
+            msg = self._parser.decode(frame)
+        except Exception:  # noqa: BLE001 — pymavlink raises several types on odd payloads
+            self.counters.bad_crc += 1
+            return None
+        if signing is not None:
+            ok, why = signing.check(frame, msg.get_msgId(), msg.get_srcSystem(),
+                                    msg.get_srcComponent())
+            if why is not None:
+                setattr(self.counters, why, getattr(self.counters, why) + 1)
+            if not ok:
+                return None
+        return msg
 
     def close(self) -> None:
         self.sock.close()

@@ -37,7 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
                "parameter protocol for the SIM_* parameters below (faults, wind, disturbances) "
                "and sends NAMED_VALUE_FLOAT status once per simulated second to its last "
                "sender: TIME_S, GND (1 on the ground), TD_CNT, TD_SPD, TD_VZ, TD_MAX (touchdown "
-               "count and speeds, m/s), ALT_M, BAT_PCT, BAD_DGRAM; and ground truth as LOCAL_POSITION_NED "
+               "count and speeds, m/s), ALT_M, BAT_PCT, BAD_DGRAM, PAUSED (1 while "
+               "SIM_PAUSE_T holds it, also sent on pausing); and ground truth as "
+               "LOCAL_POSITION_NED "
                "(centre of mass relative to its resting start position) at SIM_TRUTH_RATE."
                "\n\nParameters:\n" + plist)
     p.add_argument("--instance", type=int, default=0,
@@ -68,6 +70,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "(slower; for comparison, or where no C compiler exists: automatic)")
     p.add_argument("--physics-rate", type=float, default=1000.0,
                    help="internal RK4 integration rate in Hz (default 1000)")
+    p.add_argument("--truth-log", default=None, metavar="FILE",
+                   help="write every tick's full state and motor commands here, bit-exact "
+                        "(simulator/truth_record.py): same seed, same bytes at any --speed")
+    p.add_argument("--autopilot-timeout", type=float, default=5.0, metavar="S",
+                   help="wall seconds without HIL_ACTUATOR_CONTROLS before the simulator says "
+                        "the autopilot is silent on stderr, and every 30 s after (default 5)")
+    p.add_argument("--on-autopilot-loss", choices=("wait", "exit"), default="wait",
+                   help="an autopilot that answered and then fell silent: keep waiting for it "
+                        "or a new one, physics frozen as in Gazebo's lockstep (default), or "
+                        "exit with status 3 (one that never answered is always waited for)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
 
@@ -81,7 +93,10 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
                      control_port=args.control_port, duration_s=args.duration,
                      hil_state_rate_hz=args.hil_state_rate, physics_rate_hz=args.physics_rate,
                      compiled_physics=not args.interpreted_physics,
-                     params=params)
+                     params=params, truth_log=args.truth_log,
+                     autopilot_timeout_s=args.autopilot_timeout,
+                     exit_on_autopilot_loss=args.on_autopilot_loss == "exit",
+                     quiet=args.quiet)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,4 +119,4 @@ def main(argv: list[str] | None = None) -> int:
               f"bad datagrams {c.bad_datagrams}, ignored messages {c.ignored_messages}, "
               f"touchdowns {stats.touchdowns} (last {stats.last_touchdown_speed_mps:.2f} m/s); "
               f"step compute p50 {p['p50']:.0f} us, p99 {p['p99']:.0f} us", flush=True)
-    return 0
+    return node.exit_status

@@ -5,6 +5,12 @@ BATTERY_STATUS when due) for the present state; wait for the HIL_ACTUATOR_CONTRO
 (lockstep) or take the latest one (free-running autopilot); advance the physics one tick.
 Until the first actuator message arrives nothing advances, so a flight does not depend on how
 long the autopilot took to start; the last HIL_SENSOR is repeated meanwhile.
+
+An autopilot that stops answering is reported on stderr after ``autopilot_timeout_s`` of wall
+time (and every half minute after), never waited for silently; the simulator then keeps
+waiting for it, or a new one, as Gazebo and jMAVSim do in lockstep (the default: a restarted or
+debugged autopilot carries on), or exits (``exit_on_autopilot_loss``: scripts and CI, where
+nobody will come back). SIM_PAUSE_T holds the simulation at a simulated time (see ``_hold``).
 """
 from __future__ import annotations
 
@@ -12,6 +18,7 @@ import gc
 import math
 import os
 import select
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -25,18 +32,20 @@ from quadsitl.rotation import dcm_from_quat
 from simulator.battery import Battery
 from simulator.control_link import ControlLink
 from simulator.dynamics import (IU_CMD, IU_EFF, IU_FORCE, IU_TORQUE, IU_WIND, IX_POS, IX_QUAT,
-                                IX_RATE, IX_ROTOR, IX_VEL, Stepper, derivative_function,
-                                resting_state)
+                                IX_RATE, IX_ROTOR, IX_VEL, N_STATE, Stepper,
+                                derivative_function, resting_state)
 from simulator.environment import Environment
 from quadsitl.mavlink_fast import HIL_SENSOR
 from quadsitl.mavlink_udp import MavlinkUdp, parse_endpoint
 from quadsitl.perf import PerfSamples
 from simulator.pacer import Pacer
 from simulator.params import SimParamStore
+from simulator.rig import HoldingStand
 from simulator.sensors.baro import Barometer
 from simulator.sensors.gps import GpsReceiver
 from simulator.sensors.imu import Imu
 from simulator.sensors.mag import Magnetometer
+from simulator.truth_record import TruthRecorder
 
 # HIL_SENSOR.fields_updated groups (PX4's simulator interface): accel 0-2, gyro 3-5, mag 6-8,
 # baro abs pressure 9, pressure altitude 11, temperature 12.
@@ -47,6 +56,8 @@ DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)
 MODE_FLAG_ARMED = 128
 # MAVLink has no component id for a simulator; one of the user range marks ours.
 SIM_COMPONENT_ID = 51
+SILENCE_REPEAT_S = 30.0   # wall time between reports of an autopilot still silent
+EXIT_AUTOPILOT_LOST = 3   # the process's exit status when it gave up on a silent autopilot
 
 
 @dataclass
@@ -68,6 +79,10 @@ class SimConfig:
     spin_s: float = 0.0005              # busy-poll for the answer this long before sleeping
     params: dict[str, float] = field(default_factory=dict)
     initial_yaw_rad: float = 0.0
+    truth_log: str | None = None        # every tick's full state (simulator.truth_record)
+    autopilot_timeout_s: float = 5.0    # wall time without an answer before saying so
+    exit_on_autopilot_loss: bool = False  # then exit instead of waiting
+    quiet: bool = False                 # no notices on stdout (warnings still go to stderr)
 
 
 @dataclass
@@ -97,6 +112,11 @@ class SimulatorNode:
         self.stepper = Stepper(self.af, self.dt_s, substeps, compiled=cfg.compiled_physics)
         self.stepper.x[:] = resting_state(self.af, cfg.initial_yaw_rad)
         self.stepper.u[IU_EFF] = 1.0
+        self.stand = HoldingStand(self.af, self.store)
+        if self.stand.holding(0.0):
+            self.stand.place(self.stepper.x)
+            self.stepper.u[IU_FORCE], self.stepper.u[IU_TORQUE] = \
+                self.stand.load(self.stepper.x)
         _, sf, _, _ = derivative_function(self.af)(self.stepper.x, self.stepper.u)
         self.stepper.specific_force_frd[:] = np.asarray(sf).ravel()
         self.imu = Imu(self.store, rng[0])
@@ -134,6 +154,11 @@ class SimulatorNode:
         self._poll_every = max(1, int(0.02 / self.dt_s))
         self.step_perf = PerfSamples()   # controls in → sensors out: the lockstep's share
         self._spin_s = cfg.spin_s if len(os.sched_getaffinity(0)) > 1 else 0.0
+        if not cfg.autopilot_timeout_s > 0:
+            raise ValueError("the autopilot timeout must be positive")
+        self.exit_status = 0
+        self._silence_reported = False
+        self.truth = TruthRecorder(cfg.truth_log, N_STATE) if cfg.truth_log else None
 
     # ---- sensors out -------------------------------------------------------------------
     def _send_sensors(self) -> None:
@@ -260,23 +285,88 @@ class SimulatorNode:
             return
         if self._spin_s > 0.0 and self._spin_for_controls():
             return
-        last_send = time.monotonic()  # link timer, not simulated time
+        waiting_since = last_send = time.monotonic()  # link timers, not simulated time
+        next_report_s = self.cfg.autopilot_timeout_s
         hil_sock, ctl_sock = self.hil.sock, self.control.link.sock
         fds = [hil_sock, ctl_sock]
         while not self.stop_requested:
             ready, _, _ = select.select(fds, [], [], 0.05)
             if hil_sock in ready and self._handle(self.hil.receive(max_datagrams=1)):
+                if self._silence_reported:
+                    self._answered_again(time.monotonic() - waiting_since)
                 if self.lockstep or not self.got_first_actuator:
                     return
             if not self.lockstep and self.got_first_actuator:
                 return
             if ctl_sock in ready:
                 self.control.poll()
-            if not ready and time.monotonic() - last_send > self.cfg.resend_s:
-                last_send = time.monotonic()
+            now = time.monotonic()
+            if not ready and now - last_send > self.cfg.resend_s:
+                last_send = now
                 self.stats.resends += 1
                 self.hil.queue_fast(HIL_SENSOR, *self._last_sensor)
                 self.hil.flush()
+            if now - waiting_since >= next_report_s:
+                next_report_s += SILENCE_REPEAT_S
+                self._autopilot_silent(now - waiting_since)
+
+    def _autopilot_silent(self, silent_s: float) -> None:
+        """No answer for ``silent_s`` of wall time: say so; exit if so configured and the
+        autopilot had answered before (one still starting up is waited for)."""
+        self._silence_reported = True
+        host, port = self.hil.peer or ("?", 0)
+        who = (f"autopilot silent for {silent_s:.0f} s at t={self.t_us * 1e-6:.3f} s"
+               if self.got_first_actuator else
+               f"no autopilot has answered for {silent_s:.0f} s")
+        what = f"(no HIL_ACTUATOR_CONTROLS; HIL_SENSOR goes to {host}:{port})"
+        if self.cfg.exit_on_autopilot_loss and self.got_first_actuator:
+            print(f"simulator: {who} {what} — exiting", file=sys.stderr, flush=True)
+            self.exit_status = EXIT_AUTOPILOT_LOST
+            self.stop_requested = True
+        else:
+            print(f"simulator: {who} {what} — waiting", file=sys.stderr, flush=True)
+
+    def _answered_again(self, silent_s: float) -> None:
+        self._silence_reported = False
+        print(f"simulator: autopilot answering again after {silent_s:.1f} s silent, "
+              f"at t={self.t_us * 1e-6:.3f} s", file=sys.stderr, flush=True)
+
+    # ---- pause ---------------------------------------------------------------------------
+    def _pause_due(self) -> bool:
+        at_s = self.store.run.pause_at_s
+        return at_s > 0.0 and self.t_us >= round(at_s * 1e6)
+
+    def _hold(self) -> None:
+        """SIM_PAUSE_T reached, this tick's answer in: hold until the parameter moves on.
+
+        The control link is served meanwhile; the autopilot gets no sensor data, and its clock
+        stops with ours, so whatever a ground station makes it do now (arm, start a mission)
+        acts from the next tick on — the same tick at every speed factor. A HEARTBEAT on the
+        HIL link once a wall second tells it its simulator is alive, only paused; answers it
+        sends meanwhile answer nothing (the tick's answer is in) and are dropped."""
+        if not self.cfg.quiet:
+            print(f"simulator: paused at t={self.t_us * 1e-6:.3f} s (SIM_PAUSE_T); set it to 0 "
+                  "or later to go on", flush=True)
+        beat = mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
+            mavlink2.MAV_STATE_STANDBY, 3)
+        hil_sock, ctl_sock = self.hil.sock, self.control.link.sock
+        self.control.publish(self.t_us // 1000, self.status_values())   # PAUSED 1
+        next_beat = 0.0
+        while not self.stop_requested and self._pause_due():
+            now = time.monotonic()   # link timer
+            if now >= next_beat:
+                next_beat = now + 1.0
+                self.hil.send(beat)
+            ready, _, _ = select.select([hil_sock, ctl_sock], [], [], 0.05)
+            if ctl_sock in ready:
+                self.control.poll()
+            if hil_sock in ready:
+                self._handle([m for m in self.hil.receive()
+                              if m.get_type() != "HIL_ACTUATOR_CONTROLS"])
+        self.pacer.reset()   # a pause is not lag to catch up on
+        if not self.cfg.quiet and not self.stop_requested:
+            print(f"simulator: resumed at t={self.t_us * 1e-6:.3f} s", flush=True)
 
     def _spin_for_controls(self) -> bool:
         """Poll briefly before sleeping: waking a process on another core costs far more than
@@ -299,6 +389,10 @@ class SimulatorNode:
         t_s = self.t_us * 1e-6
         u[IU_WIND] = self.env.wind_ned_mps(self.dt_s)
         force, torque = self.env.disturbance(t_s)
+        if self.stand.holding(t_s):
+            f_stand, t_stand = self.stand.load(s.x)
+            force = [a + b for a, b in zip(force, f_stand)]
+            torque = [a + b for a, b in zip(torque, t_stand)]
         u[IU_FORCE] = force
         u[IU_TORQUE] = torque
         p = self.store.propulsion
@@ -308,6 +402,8 @@ class SimulatorNode:
         s.step()
         self.t_us += self.dt_us
         self.stats.ticks += 1
+        if self.truth is not None:
+            self.truth.write(self.t_us, s.x.tolist(), self.motor_cmd)
         contact = s.penetration_m > 0.0
         if contact and not self._in_contact:
             # Feet bounce on touchdown; count a new touchdown only after ≥ 0.2 s in the air.
@@ -351,6 +447,7 @@ class SimulatorNode:
             "BAT_PCT": self.battery.soc * 100.0,
             "BAD_DGRAM": float(self.hil.counters.bad_datagrams
                                + self.control.link.counters.bad_datagrams),
+            "PAUSED": 1.0 if self._pause_due() else 0.0,
         }
 
     def run(self) -> SimStats:
@@ -369,6 +466,8 @@ class SimulatorNode:
                     self.step_perf.append(time.perf_counter() - stepped_at)
                 self._while_autopilot_computes()
                 self._wait_for_controls()
+                if self._pause_due() and not self.stop_requested:
+                    self._hold()
                 if self.stop_requested:
                     break
                 self.pacer.wait_until((self.t_us + self.dt_us) * 1e-6)
@@ -377,6 +476,8 @@ class SimulatorNode:
         finally:
             self.hil.close()
             self.control.link.close()
+            if self.truth is not None:
+                self.truth.close()
         return self.stats
 
 

@@ -20,6 +20,10 @@ class Pacer:
         self._wall0: float | None = None
         self._sim0 = 0.0
 
+    def reset(self) -> None:
+        """Anchor afresh at the next tick (after a pause: nothing to catch up on)."""
+        self._wall0 = None
+
     def wait_until(self, sim_time_s: float) -> None:
         if self.speed is None:
             return

@@ -113,10 +113,31 @@ class ReportParams:
                                  "ground-truth LOCAL_POSITION_NED rate on the control link, 0 = off")
 
 
+@dataclass(frozen=True)
+class RunParams:
+    # Gazebo-style pause: commands sent while the simulation holds all act on the same tick,
+    # whatever the speed factor, so a flight commanded this way is reproducible.
+    pause_at_s: float = param("SIM_PAUSE_T", 0.0, 0.0, 1e6, "s",
+                              "hold at this simulated time (control link still served) "
+                              "until set to 0 or later, 0 = never")
+
+
+@dataclass(frozen=True)
+class RigParams:
+    # simulator/rig.py: the vehicle starts held at this pose and is let go at SIM_RIG_REL.
+    release_s: float = param("SIM_RIG_REL", 0.0, 0.0, 1e6, "s",
+                             "test stand: hold the vehicle until this simulated time, 0 = no stand")
+    height_m: float = param("SIM_RIG_ALT", 1.0, 0.3, 100.0, "m",
+                            "test stand: body height above the ground")
+    roll_rad: float = param("SIM_RIG_ROLL", 0.0, -1.0, 1.0, "rad", "test stand: roll held")
+    pitch_rad: float = param("SIM_RIG_PITCH", 0.0, -1.0, 1.0, "rad", "test stand: pitch held")
+    yaw_rad: float = param("SIM_RIG_YAW", 0.0, -3.1416, 3.1416, "rad", "test stand: yaw held")
+
+
 COMPONENTS = {
     "imu": ImuParams, "mag": MagParams, "baro": BaroParams, "gps": GpsParams,
     "env": EnvironmentParams, "propulsion": PropulsionParams, "battery": BatteryParams,
-    "report": ReportParams,
+    "report": ReportParams, "run": RunParams, "rig": RigParams,
 }
 
 

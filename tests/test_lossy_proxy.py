@@ -1,5 +1,6 @@
-"""The lossy proxy the link tests rely on: it forwards both ways, and drops, duplicates and
-reorders at the rates it is given (and counts exactly what it did)."""
+"""The impairment proxy the link tests rely on: it forwards both ways, and drops, duplicates,
+reorders, delays, jitters and blacks out at the rates and times it is given (and counts exactly
+what it did), the same way for the same seed."""
 from __future__ import annotations
 
 import socket
@@ -196,8 +197,90 @@ def test_a_held_datagram_is_released_after_the_hold_time_when_nothing_follows(cl
     assert 0.04 <= waited < 1.0
 
 
-def test_rejects_probabilities_outside_0_1_and_non_loopback_targets():
-    with pytest.raises(ValueError):
-        LossyProxy(("127.0.0.1", 9), drop=1.5)
+def test_rejects_bad_rates_delays_outages_and_non_loopback_targets():
+    for bad in (dict(drop=1.5), dict(duplicate=-0.1), dict(delay_s=-1.0), dict(jitter_s=90.0),
+                dict(outages=((1.0, 0.0),)), dict(outages=((-1.0, 2.0),))):
+        with pytest.raises(ValueError):
+            LossyProxy(("127.0.0.1", 9), **bad)
     with pytest.raises(ValueError):
         LossyProxy(("10.0.0.1", 9))
+
+
+def seqs_of(got: list[bytes]) -> list[int]:
+    return [struct.unpack("<I", d[:4])[0] for d in got]
+
+
+def test_delay_holds_every_datagram_at_least_that_long_and_keeps_order(client, target):
+    with LossyProxy(target.getsockname(), delay_s=0.08) as proxy:
+        t0 = time.monotonic()
+        client.sendto(b"late", proxy.address)
+        got: list = []
+        drain(target, got, lambda: got, 2.0)
+        waited = time.monotonic() - t0
+        assert [d for d, _ in got] == [b"late"]
+        assert waited >= 0.08          # a latency floor: it cannot arrive sooner
+    with LossyProxy(target.getsockname(), delay_s=0.02) as proxy:
+        ordered = send_up(proxy, client, target, 200)
+        assert proxy.stats.up.delayed == 200
+    assert seqs_of(ordered) == list(range(200))   # a fixed delay reorders nothing
+
+
+def test_jitter_spreads_arrivals_and_reorders_close_datagrams_but_loses_none(client, target):
+    with LossyProxy(target.getsockname(), delay_s=0.01, jitter_s=0.03, seed=5) as proxy:
+        got = send_up(proxy, client, target, 500)
+        st = proxy.stats.up
+    seqs = seqs_of(got)
+    assert sorted(seqs) == list(range(500)) and st.lost == 0
+    assert seqs != list(range(500))   # datagrams 0.03 s apart in latency overtook each other
+
+
+def test_outage_window_loses_everything_inside_it_both_ways_and_nothing_outside(client,
+                                                                                target):
+    with LossyProxy(target.getsockname()) as proxy:
+        client.sendto(b"before", proxy.address)
+        got: list = []
+        drain(target, got, lambda: got)
+        upstream = got[0][1]
+        frm, until = proxy.outage(0.3)
+        assert proxy.in_outage()
+        for i in range(20):
+            client.sendto(b"up %d" % i, proxy.address)
+            target.sendto(b"down %d" % i, upstream)
+        back: list = []
+        drain(client, back, lambda: proxy.stats.down.received == 20, 2.0)
+        drain(target, got, lambda: proxy.stats.up.received == 21, 2.0)
+        assert time.monotonic() < until, "the test machine was too slow to send in 0.3 s"
+        assert back == [] and [d for d, _ in got] == [b"before"]
+        assert proxy.stats.up.blacked_out == 20 and proxy.stats.down.blacked_out == 20
+        while proxy.in_outage():
+            time.sleep(0.01)
+        client.sendto(b"after", proxy.address)
+        drain(target, got, lambda: len(got) == 2)
+        target.sendto(b"after", upstream)
+        drain(client, back, lambda: back)
+    assert [d for d, _ in got] == [b"before", b"after"] and [d for d, _ in back] == [b"after"]
+
+
+def test_outages_given_at_start_count_from_start(client, target):
+    proxy = LossyProxy(target.getsockname(), outages=((0.2, 0.3),))
+    with proxy:
+        assert not proxy.in_outage()
+        time.sleep(0.25)
+        assert proxy.in_outage()
+        time.sleep(0.3)
+        assert not proxy.in_outage()
+
+
+def test_same_seed_makes_the_same_decisions_with_every_impairment_on(client, target):
+    """Which datagrams are dropped, doubled and held back depends on the seed alone (the order
+    of arrival under jitter may differ with scheduling; the multiset may not)."""
+    runs = []
+    for seed in (11, 11, 12):
+        with LossyProxy(target.getsockname(), drop=0.2, duplicate=0.1, reorder=0.1,
+                        jitter_s=0.002, seed=seed) as proxy:
+            got = send_up(proxy, client, target, 400)
+            st = proxy.stats.up
+        runs.append((sorted(seqs_of(got)), st.dropped, st.duplicated, st.reordered))
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+    assert runs[0][1] > 0 and runs[0][2] > 0 and runs[0][3] > 0

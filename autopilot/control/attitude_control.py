@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from quadsitl.paramspec import param
 
 from ._fmath import ZERO3, quat4, quat_normalized
+from .relay import Relay
 
 _isfinite = math.isfinite
 
@@ -40,6 +41,12 @@ class AttitudeControlParams:
                                        "maximum pitch rate setpoint")
     yawrate_max_degps: float = param("MC_YAWRATE_MAX", 200.0, 0.0, 1800.0, "deg/s",
                                      "maximum yaw rate setpoint")
+    roll_relay_radps: float = param("QS_RLY_ROLL_AMP", 0.0, 0.0, 5.0, "rad/s",
+                                    "relay probe (relay.py) in place of MC_ROLL_P, 0 = off")
+    pitch_relay_radps: float = param("QS_RLY_PITCH_AMP", 0.0, 0.0, 5.0, "rad/s",
+                                     "relay probe (relay.py) in place of MC_PITCH_P, 0 = off")
+    relay_hyst_rad: float = param("QS_RLY_ATT_HYST", 0.002, 0.0, 0.2, "rad",
+                                  "relay probe hysteresis on the roll/pitch error")
 
 
 @dataclass(slots=True)
@@ -73,6 +80,7 @@ class AttitudeControl:
 
     def reset(self) -> None:
         self._q_sp_hold = None
+        self._relay = (Relay(), Relay())
         self._status = AttitudeControlStatus(True, ZERO3, ZERO3, (1.0, 0.0, 0.0, 0.0))
 
     def status(self) -> AttitudeControlStatus:
@@ -139,6 +147,11 @@ class AttitudeControl:
         ex, ey, ez = s * ex, s * ey, s * ez
         g = self._gain
         rsx, rsy, rsz = g[0] * ex, g[1] * ey, g[2] * ez
+        p = self._p
+        if p.roll_relay_radps > 0.0 and _isfinite(ex):
+            rsx = self._relay[0].output(ex, p.roll_relay_radps, p.relay_hyst_rad)
+        if p.pitch_relay_radps > 0.0 and _isfinite(ey):
+            rsy = self._relay[1].output(ey, p.pitch_relay_radps, p.relay_hyst_rad)
         if _isfinite(yawspeed_sp_radps) and not self.yaw_free:
             # NED z expressed in body axes (third row of the rotation matrix)
             rsx += 2.0 * (x * z - w * y) * yawspeed_sp_radps

@@ -42,9 +42,15 @@ used only for velocity-only vertical setpoints), the composite channels, and the
 Gains (defaults, tuned on the channel models for ≈ 5 % PID overshoot as the seed's PID): roll and
 pitch kp 5 N·m/rad, ki 0.5, kd 0.5 on the gyro; the seed's own 1.2 / 0.5 / 0.1 on our pitch
 channel overshoot 58 % (bench/controllers.py). The torque limit QS_CP_RP_UMAX (2.5 N·m) is kept
-above what the mixer can deliver at hover (≈ 2.3 N·m): in the incremental form the P and D
-increments cut off at a clamp are lost, and a 1 N·m clamp made the composite lag 5 m/s mission
-legs by 5.4 m (3.1 m at 2.5 N·m; the mixer's saturation flags stop windup instead).
+above what the mixer can deliver at hover (≈ 2.3 N·m).
+
+Limits in the incremental form: a P or D increment a limit cuts off would be lost for good, and
+u would no longer be kp·e + … (the velocity form's equivalence with the positional one): a 1 N·m
+clamp made the composite lag 5 m/s mission legs by 5.4 m, and in SITL a −27° braking attitude
+step, cut at 2.5 N·m, left a 6° pitch offset that only the slow I term (kp/ki = 10 s) removed. So
+the cut part of the P and D increments is carried and applied as soon as the limits leave room;
+only the I increment is dropped at a limit, which is the anti-windup. The DMC branch clears the
+carry: it plans from the output as it is.
 """
 from __future__ import annotations
 
@@ -206,8 +212,22 @@ class CompositePidMpc:
         self._u = min(self.u_max, max(self.u_min, float(u))) if _isfinite(u) else 0.0
         self._w_latched = math.nan
         self._t_dmc = math.inf          # → the DMC plans at the first call
+        self._carry = 0.0               # P/D increment a limit cut, applied when room returns
         self._status = CompositeStatus(True, self._u, 0.0, BRANCH_PID, 0.0, 0.0, 0.0, 0.0,
                                        0.0, False, False)
+
+    def _limit(self, u_from: float, du: float, dt_s: float, sat_hi: bool, sat_lo: bool,
+               u_start: float | None = None) -> float:
+        """``u_from + du`` under the mixer's saturation flags, the clamp and the slew limit
+        (the slew counted from ``u_start``, this sample's starting output)."""
+        if (sat_hi and du > 0.0) or (sat_lo and du < 0.0):
+            return u_from
+        u = u_from + du
+        if self.slew > 0.0:
+            base = u_from if u_start is None else u_start
+            lim = self.slew * dt_s
+            u = base - lim if u < base - lim else (base + lim if u > base + lim else u)
+        return self.u_min if u < self.u_min else (self.u_max if u > self.u_max else u)
 
     def bumpless_init(self, u: float) -> None:
         """Take over at output ``u`` (from another controller): no jump, PID window restarts."""
@@ -250,16 +270,19 @@ class CompositePidMpc:
         branch, lam = self.rule.update(abs(e), dt_s)
         if landed:
             branch, lam = BRANCH_PID, 0.0
-        du = du_pid if lam == 0.0 else (du_mpc if lam == 1.0
-                                        else (1.0 - lam) * du_pid + lam * du_mpc)
-        if self.slew > 0.0:
-            lim = self.slew * dt_s
-            du = -lim if du < -lim else (lim if du > lim else du)
-        if (sat_hi and du > 0.0) or (sat_lo and du < 0.0):
-            du = 0.0
         u0 = self._u
-        u = u0 + du
-        u = self.u_min if u < self.u_min else (self.u_max if u > self.u_max else u)
+        if lam == 0.0:
+            # PID: the P and D increments (and what a limit cut from them before) first,
+            # then the I increment, which a limit drops (the anti-windup).
+            u = self._limit(u0, du_p + du_d + self._carry, dt_s, sat_hi, sat_lo)
+            span = self.u_max - self.u_min
+            carry = du_p + du_d + self._carry - (u - u0)
+            self._carry = -span if carry < -span else (span if carry > span else carry)
+            u = self._limit(u, du_i, dt_s, sat_hi, sat_lo, u0)
+        else:
+            self._carry = 0.0      # the DMC plans from the output as it is
+            du = du_mpc if lam == 1.0 else (1.0 - lam) * du_pid + lam * du_mpc
+            u = self._limit(u0, du, dt_s, sat_hi, sat_lo)
         self._u = u
         applied = u - u0
         self.dmc.record_move(applied, self._t_dmc)
@@ -539,22 +562,39 @@ class CompositeCascade:
         self.composite.bumpless_init(torque_sp_frd_nm, thrust_sp_n, q_wxyz)
         self._was_armed = True
 
+    @staticmethod
+    def flies(override) -> bool:
+        """An offboard attitude target is flown by the composite's own attitude channels (the
+        seed's pitch step is exactly that); a body-rate target needs a rate loop, which the
+        composite does not have, so the cascade's flies it."""
+        return _isfinite(override.q_sp_wxyz[0])
+
     def update(self, state: VehicleState, setpoint: TrajectorySetpoint, dt_s: float,
-               landed: bool = False, armed: bool = True) -> CompositeCascadeStatus:
+               landed: bool = False, armed: bool = True,
+               override=None) -> CompositeCascadeStatus:
+        """``override`` (an AttitudeOverride whose quaternion is set): its attitude and thrust
+        replace the position loop's output, the altitude channel tracks the given thrust."""
         hold = landed or not armed
         if armed and not self._was_armed:
             self.composite.reset()
         self._was_armed = armed
         q = quat4(state.q_wxyz)
-        yaw = yaw_from_quat(q)
-        pst = self.position.update(state.pos_ned_m, state.vel_ned_mps, setpoint.pos_ned_m,
-                                   setpoint.vel_ned_mps, setpoint.acc_ned_mps2, setpoint.yaw_rad,
-                                   yaw, dt_s, hold, state.acc_ned_mps2)
+        if override is None or self.position.status() is None:
+            pst = self.position.update(state.pos_ned_m, state.vel_ned_mps, setpoint.pos_ned_m,
+                                       setpoint.vel_ned_mps, setpoint.acc_ned_mps2,
+                                       setpoint.yaw_rad, yaw_from_quat(q), dt_s, hold,
+                                       state.acc_ned_mps2)
+        else:
+            pst = self.position.status()
+        if override is None:
+            q_sp, alt_sp, thrust_n = pst.q_sp_wxyz, -float(setpoint.pos_ned_m[2]), \
+                pst.thrust_sp_n
+        else:
+            q_sp, alt_sp, thrust_n = override.q_sp_wxyz, math.nan, override.thrust_n
         mprev = self.mixer.status()
-        alt_sp = -float(setpoint.pos_ned_m[2])
-        cst = self.composite.update(q, state.rates_frd_radps, pst.q_sp_wxyz, alt_sp,
+        cst = self.composite.update(q, state.rates_frd_radps, q_sp, alt_sp,
                                     -float(state.pos_ned_m[2]), -float(state.vel_ned_mps[2]),
-                                    dt_s, hold, pst.thrust_sp_n, mprev.sat_pos, mprev.sat_neg,
+                                    dt_s, hold, thrust_n, mprev.sat_pos, mprev.sat_neg,
                                     mprev.thrust_sat_hi, mprev.thrust_sat_lo)
         mst = self.mixer.update(cst.thrust_sp_n, cst.torque_sp_frd_nm, armed)
         st = self._status = CompositeCascadeStatus(mst.motor_cmd, armed, landed, pst, cst,

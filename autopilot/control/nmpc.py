@@ -72,6 +72,7 @@ from .mixer import effectiveness_matrix
 _isfinite = math.isfinite
 N_X, N_U = 12, 4
 IX_POS, IX_VEL, IX_ATT, IX_RATE = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
+_ZERO_X = np.zeros(N_X)
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,8 @@ class NmpcSolver:
         x0 = ca.SX.sym("x0", N_X)
         uu = ca.SX.sym("U", N_U * nc)
         xref = ca.SX.sym("xref", N_X)
+        xref_d1 = ca.SX.sym("xref_d1", N_X)      # the reference's rate of change …
+        xref_d2 = ca.SX.sym("xref_d2", N_X)      # … and its second derivative (the preview)
         wx = ca.SX.sym("wx", N_X)
         uprev = ca.SX.sym("uprev", N_U)
         blocks = [uu[N_U * i:N_U * (i + 1)] for i in range(nc)]
@@ -208,7 +211,8 @@ class NmpcSolver:
             k3 = f(xk + 0.5 * ts * k2, uj)
             k4 = f(xk + ts * k3, uj)
             xk = xk + (ts / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-            res.append(wx * (xk - xref))
+            tj = (j + 1) * ts
+            res.append(wx * (xk - (xref + tj * xref_d1 + (0.5 * tj * tj) * xref_d2)))
         for i in range(nc):
             span = 1 if i < nc - 1 else n - (nc - 1)
             res.append(math.sqrt(span) * p.w_u * (blocks[i] - self.u_hover_n))
@@ -220,7 +224,8 @@ class NmpcSolver:
         jac = ca.jacobian(r, uu)
         # Interpreted: compiled to C (quadsitl.compiled_kernel) it took 25 s to build and the
         # solve was no faster (measured: p50 0.99 ms either way; the QP and Python dominate).
-        self._fun = ca.Function("nmpc_res", [x0, uu, xref, wx, uprev], [r, jac])
+        self._fun = ca.Function("nmpc_res", [x0, uu, xref, xref_d1, xref_d2, wx, uprev],
+                                [r, jac])
         nv = N_U * nc
         a = np.zeros((N_U * (nc - 1), nv))
         for i in range(1, nc):
@@ -264,25 +269,31 @@ class NmpcSolver:
             prev = blk
         return out
 
-    def solve(self, x0, x_ref, u_prev_n, weight_mask=None) -> NmpcResult:
+    def solve(self, x0, x_ref, u_prev_n, weight_mask=None, x_ref_d1=None,
+              x_ref_d2=None) -> NmpcResult:
         """Plan from state ``x0`` towards ``x_ref`` (12-vectors; x_ref's yaw within π of x0's),
         given the thrusts applied last (``u_prev_n``). ``weight_mask`` (12, 0/1) removes terms,
-        e.g. the position of an axis that is only velocity-controlled."""
+        e.g. the position of an axis that is only velocity-controlled. ``x_ref_d1`` and
+        ``x_ref_d2`` (12-vectors, default 0) preview a moving reference: at the horizon's
+        step j, t = (j+1)·Ts ahead, it is x_ref + t·d1 + t²/2·d2."""
         t0 = self.clock()
         p = self._p
         lo, hi, d = p.thrust_min_n, self.t_max_n, self._du_max
         u_prev = np.clip(np.asarray(u_prev_n, dtype=float), lo, hi)
         x0 = np.asarray(x0, dtype=float)
         x_ref = np.asarray(x_ref, dtype=float)
+        d1 = _ZERO_X if x_ref_d1 is None else np.asarray(x_ref_d1, dtype=float)
+        d2 = _ZERO_X if x_ref_d2 is None else np.asarray(x_ref_d2, dtype=float)
         wx = self.weights if weight_mask is None else self.weights * np.asarray(weight_mask)
         if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(x_ref))
+                and np.all(np.isfinite(d1)) and np.all(np.isfinite(d2))
                 and np.all(np.isfinite(u_prev))):
             return self._fail(t0, "non-finite state or reference")
         uu = self._project(self._guess, u_prev)
         nc = p.control_horizon
         it, cost = 0, math.nan
         for it in range(1, p.max_iter + 1):
-            r, jac = self._fun(x0, uu, x_ref, wx, u_prev)
+            r, jac = self._fun(x0, uu, x_ref, d1, d2, wx, u_prev)
             r = np.asarray(r).ravel()
             jac = np.asarray(jac)
             cost = float(r @ r)
@@ -386,6 +397,14 @@ class NmpcCascade:
     def status(self) -> NmpcCascadeStatus | None:
         return self._status
 
+    def take_over(self, rotor_thrust_n) -> None:
+        """Another controller flew until now with these rotor thrusts (N): the next solve
+        starts from them, as after the PID's own ground phase."""
+        u = np.array([float(v) for v in rotor_thrust_n])
+        if u.shape == (N_U,) and np.isfinite(u).all():
+            self._u = u
+        self._active = ACTIVE_PID
+
     def take_events(self) -> list[str]:
         """STATUSTEXT lines queued since the last call."""
         out, self._events = self._events, []
@@ -397,19 +416,48 @@ class NmpcCascade:
                      for t in thrusts)
 
     def _reference(self, state: VehicleState, sp: TrajectorySetpoint, x0: np.ndarray):
+        """(x_ref, weight mask, d1, d2): the setpoint now and its preview over the horizon.
+
+        A trajectory setpoint carries its velocity and acceleration (PX4's trajectory_setpoint,
+        the mission's jerk-limited setpoint, an offboard path), so the reference is
+        extrapolated with them: position p + v·t + a·t²/2, velocity v + a·t, yaw ψ + ψ̇·t, and
+        roll and pitch the tilt that makes the acceleration (at hover thrust). Held constant
+        instead, the NMPC trailed a 5 m circle by 0.57 s (the PID, fed the same feed-forward,
+        keeps up)."""
         ref = np.zeros(N_X)
         mask = np.ones(N_X)
+        d1 = np.zeros(N_X)
+        d2 = np.zeros(N_X)
+        acc = [0.0, 0.0, 0.0]
         for i in range(3):
-            ps, vs = float(sp.pos_ned_m[i]), float(sp.vel_ned_mps[i])
+            ps, vs, a = (float(sp.pos_ned_m[i]), float(sp.vel_ned_mps[i]),
+                         float(sp.acc_ned_mps2[i]))
+            vs = vs if _isfinite(vs) else 0.0
+            a = a if _isfinite(a) else 0.0
+            acc[i] = a
             if _isfinite(ps):
                 ref[i] = ps
+                d1[i], d2[i] = vs, a
             else:
                 ref[i] = x0[i]
                 mask[i] = 0.0
-            ref[3 + i] = vs if _isfinite(vs) else 0.0
+            ref[3 + i] = vs
+            d1[3 + i] = a
         yaw_sp = float(sp.yaw_rad)
         ref[8] = x0[8] + (wrap_pi(yaw_sp - x0[8]) if _isfinite(yaw_sp) else 0.0)
-        return ref, mask
+        yaw_rate = float(sp.yaw_rate_radps)
+        if _isfinite(yaw_rate) and _isfinite(yaw_sp):
+            d1[8] = yaw_rate
+        if acc[0] or acc[1]:
+            # thrust along a − g: small-angle roll and pitch in the heading frame
+            c, s_ = math.cos(ref[8]), math.sin(ref[8])
+            fwd = c * acc[0] + s_ * acc[1]
+            right = -s_ * acc[0] + c * acc[1]
+            up = GRAVITY_MPS2 - acc[2]
+            if up > 1.0:
+                ref[6] = math.atan2(right, up)
+                ref[7] = -math.atan2(fwd, up)
+        return ref, mask, d1, d2
 
     def _run_pid(self, state, setpoint, dt_s, landed, armed, reason, message=None,
                  solved=False):
@@ -462,8 +510,8 @@ class NmpcCascade:
             self._t_acc = 0.0
             x0 = state_from_vehicle(state.pos_ned_m, state.vel_ned_mps, state.q_wxyz,
                                     state.rates_frd_radps)
-            ref, mask = self._reference(state, setpoint, x0)
-            res = self._last = self.solver.solve(x0, ref, self._u, mask)
+            ref, mask, d1, d2 = self._reference(state, setpoint, x0)
+            res = self._last = self.solver.solve(x0, ref, self._u, mask, d1, d2)
             solved = True
             budget = p.budget_ms * 1e-3
             if not res.ok or res.solve_time_s > budget:

@@ -47,6 +47,7 @@ from quadsitl.airframe import GRAVITY_MPS2, Airframe
 from quadsitl.paramspec import param
 
 from ._fmath import NAN, NAN3, ZERO3, finite3, quat_from_axes, vec3
+from .relay import Relay
 
 _G = GRAVITY_MPS2
 _isfinite = math.isfinite
@@ -98,6 +99,11 @@ class PositionControlParams:
                                      "limit of the horizontal velocity integrator (norm)")
     z_vel_i_lim_mps2: float = param("QS_Z_VEL_I_LIM", 9.8, 0.0, 9.81, "m/s²",
                                     "limit of the vertical velocity integrator")
+    z_relay_mps2: float = param("QS_RLY_Z_AMP", 0.0, 0.0, 10.0, "m/s²",
+                                "relay probe (relay.py) in place of the vertical velocity P, "
+                                "0 = off")
+    z_relay_hyst_mps: float = param("QS_RLY_Z_HYST", 0.02, 0.0, 1.0, "m/s",
+                                    "relay probe hysteresis on the vertical velocity error")
 
     @classmethod
     def for_airframe(cls, airframe: Airframe, **changes) -> "PositionControlParams":
@@ -207,6 +213,7 @@ class PositionControl:
 
     def reset(self) -> None:
         self._int_x = self._int_y = self._int_z = 0.0
+        self._relay_z = Relay()
         self._vel_prev = None
         self._veld = ZERO3
         self._yaw_hold = NAN
@@ -382,7 +389,9 @@ class PositionControl:
         kp, kd = p.xy_vel_p_acc, p.xy_vel_d_acc
         avx = kp * ex + ix - kd * vdx
         avy = kp * ey + iy - kd * vdy
-        avz = p.z_vel_p_acc * ez + iz - p.z_vel_d_acc * vdz
+        pz_term = p.z_vel_p_acc * ez if p.z_relay_mps2 <= 0.0 or not isf(ez) else \
+            self._relay_z.output(ez, p.z_relay_mps2, p.z_relay_hyst_mps)
+        avz = pz_term + iz - p.z_vel_d_acc * vdz
         if isf(avx) and isf(avy):
             if isf(asx):
                 asx, asy = asx + avx, asy + avy

@@ -52,6 +52,7 @@ class ControllerRegistry:
         self._nmpc_params = NmpcParams()
         self.report: ControllerReport | None = None
         self.status = None
+        self._pid_flew = False
 
     @property
     def active(self):
@@ -72,12 +73,22 @@ class ControllerRegistry:
         if name == self.selected:
             return None
         ctrl = self._built.get(name) or self._build(name)
-        last = self.status
-        if name == "composite" and last is not None and state is not None:
-            torque, thrust = _last_outputs(last)
-            ctrl.bumpless_init(torque, thrust, state.q_wxyz)
+        self._hand_over(ctrl, state)
         self.selected = name
         return f"Controller: {name}"
+
+    def _hand_over(self, ctrl, state: VehicleState | None) -> None:
+        """``ctrl`` continues from the outputs in ``self.status`` (another controller's)."""
+        last = self.status
+        if last is None or state is None:
+            return
+        if isinstance(ctrl, CompositeCascade):
+            torque, thrust = _last_outputs(last)
+            ctrl.bumpless_init(torque, thrust, state.q_wxyz)
+        elif isinstance(ctrl, NmpcCascade):
+            mixer = getattr(last, "mixer", None)
+            if mixer is not None:
+                ctrl.take_over(mixer.rotor_thrust_n)
 
     def _build(self, name: str):
         if name == "composite":
@@ -88,18 +99,34 @@ class ControllerRegistry:
         self._built[name] = ctrl
         return ctrl
 
+    def flies(self, override) -> bool:
+        """The selected (non-PID) controller flies this offboard attitude target itself; if
+        not, the cascade's attitude stage does (the NMPC: its model tracks states, and a
+        target with a fixed thrust is not one)."""
+        return self.selected == "composite" and self.active.flies(override)
+
     def update(self, state: VehicleState, setpoint: TrajectorySetpoint, dt_s: float,
-               landed: bool, armed: bool):
-        """The non-PID controllers' whole update (position loop included) for one sample."""
-        st = self.status = self.active.update(state, setpoint, dt_s, landed=landed, armed=armed)
+               landed: bool, armed: bool, override=None):
+        """The non-PID controllers' whole update (position loop included, unless an attitude
+        target it flies replaces it) for one sample."""
+        if self._pid_flew:
+            self._hand_over(self.active, state)
+            self._pid_flew = False
+        if override is None:
+            st = self.active.update(state, setpoint, dt_s, landed=landed, armed=armed)
+        else:
+            st = self.active.update(state, setpoint, dt_s, landed=landed, armed=armed,
+                                    override=override)
+        self.status = st
         self.report = self._report(st)
         return st
 
     def note_pid(self, st) -> None:
         """The cascaded PID flew this sample (its split update ran in the node): as the
-        selected controller, or in place of another while an offboard attitude target skips
-        the position level (then the report says so: selected X, flying pid)."""
+        selected controller, or in place of one that does not fly an offboard attitude target
+        (``flies``; then the report says so: selected X, flying pid)."""
         self.status = st
+        self._pid_flew = self.selected != "pid"     # the selected one takes over from this
         self.report = ControllerReport(self.selected, "pid", "", (), math.nan,
                                        st.mixer.thrust_sp_n)
 
@@ -112,6 +139,7 @@ class ControllerRegistry:
             if ctrl is not self.cascade:
                 ctrl.reset()
         self.status = self.report = None
+        self._pid_flew = False
 
     def _report(self, st) -> ControllerReport:
         nan = math.nan
@@ -128,8 +156,8 @@ class ControllerRegistry:
 def _last_outputs(st) -> tuple[tuple, float]:
     """(torque N·m FRD, collective thrust N) of any controller's status."""
     thrust = getattr(st, "thrust_sp_n", None)
-    if thrust is None:
-        thrust = st.position.thrust_sp_n                    # the cascaded PID
+    if thrust is None:                                      # the cascaded PID: what it flew
+        thrust = st.mixer.thrust_sp_n                       # (an attitude target's thrust)
     torque = getattr(st, "torque_sp_frd_nm", None)
     if torque is None:                                      # the NMPC: its PID, if it flew
         cascade = getattr(st, "cascade", None)

@@ -20,8 +20,16 @@ What a backend delivers (``receive``), in arrival order, SI units, body frame FR
   in metres (``inf`` when unknown).
 - :class:`BatteryReading` — volts, amps and remaining charge as a fraction (NaN unknown).
 - :class:`GroundTruth` — optional (simulators only): the true state, for ``QS_EST_TRUTH=1``.
+- :class:`SensorRestart` — the sensors' clock started again (a new simulator process): the
+  node starts its flight stack afresh, as after a reboot; the readings after it are the new
+  source's.
 
-Times are µs on the autopilot clock (``time_us``, integer): the IMU's timestamps define it.
+Times are µs on the autopilot clock (``time_us``, integer): the IMU's timestamps define it, and
+it never runs backwards — a backend whose source restarts its clock shifts it to continue.
+
+``beats`` counts messages from the hardware side that carry no reading but prove it is alive
+(a paused simulator's HEARTBEAT): with no IMU sample coming, the node tells "paused" from
+"lost" by it.
 
 What a backend takes: ``write_actuators(time_us, motor_cmd, armed)`` — four motor commands in
 [0, 1] in PX4's quad-X order (already zero when disarmed, non-finite values already replaced
@@ -48,7 +56,7 @@ from typing import NamedTuple
 
 from autopilot.estimator.samples import MagSample
 
-KIND_IMU, KIND_GNSS, KIND_BATTERY, KIND_TRUTH = 0, 1, 2, 3
+KIND_IMU, KIND_GNSS, KIND_BATTERY, KIND_TRUTH, KIND_RESTART = 0, 1, 2, 3, 4
 # The readings are immutable: ImuFrame has slots and no setters in use, the others are
 # NamedTuples (a third of a frozen dataclass's construction cost, and they come every tick).
 
@@ -132,6 +140,13 @@ class GroundTruth(NamedTuple):
     kind = KIND_TRUTH
 
 
+class SensorRestart(NamedTuple):
+    """The source's clock went back (by ``backstep_us``): a new simulator, not the old one."""
+    time_us: int              # the autopilot clock the new source's first sample gets
+    backstep_us: int
+    kind = KIND_RESTART
+
+
 class Hal:
     """A hardware backend: see the module docstring for the contract.
 
@@ -140,6 +155,8 @@ class Hal:
     #: A MAVLink link to the vehicle side that also carries the node's heartbeat (the HIL
     #: simulator link), or None.
     link = None
+    #: Proof-of-life messages without readings received so far (see the module docstring).
+    beats = 0
 
     def fileno(self) -> int | None:
         """A file descriptor that becomes readable when a reading arrives, or None."""

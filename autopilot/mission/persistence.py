@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import fields
 
+from quadsitl.atomic_file import write_atomic
 from quadsitl.mission_item import MissionItem
 
 FORMAT = "quadsitl-mission-list"
@@ -120,27 +119,6 @@ def read_json(path: str):
 
 
 def write_json_atomic(path: str, doc) -> None:
-    """Write to a temporary file beside ``path``, fsync it, rename over ``path``, fsync the
-    directory: after a crash at any point the file is the old one or the new one, never half."""
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp",
-                               dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1, allow_nan=False)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    dir_fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    """``doc`` as JSON, atomically (quadsitl.atomic_file): after a crash at any point the file
+    is the old one or the new one, never half."""
+    write_atomic(path, (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode("utf-8"))

@@ -81,23 +81,18 @@ def _limitations_section() -> Section:
   latency. Position tables therefore give the EKF's position (what the controller flies on)
   against the reference, and the ground truth's, which adds the EKF's own error (≈ 0.5–1 m
   horizontally with the default noise; ≈ 0 with noise off).
-- **Attitude targets are flown by the cascade's attitude stage whatever QS_CTRL selects**
-  (autopilot/node.py `_control`), so seed 000's PID vs MPC vs composite pitch step is a SITL
-  flight for the PID cascade only; the composite and MPC-only rows are the same controller
-  code in process (linear channel, full dynamics without UDP).
-- **Autopilot defect worked around**: an OFFBOARD SET_ATTITUDE_TARGET while QS_CTRL = 2 (or 1)
-  stops the autopilot (`AttributeError: 'CascadeStatus' object has no attribute 'active'`,
-  ControllerRegistry._report via note_pid). The NMPC flights therefore fly each attitude kick
-  with QS_CTRL = 0 and select the NMPC again 0.1 s after the release: the first 0.1 s of their
-  recovery is flown by the PID.
-- **No initial attitude in the simulator** (simulator/cli.py, params.py): seed 001's hover from
-  0.2 rad and seed 002's 10° disturbances are flown as an attitude target followed by a
-  release, so the vehicle also carries the lateral speed the tilt built up.
-- **The NMPC holds its setpoint constant over the horizon** (autopilot/control/nmpc.py
-  `_reference`: the current position and velocity setpoint for every step, no preview of
-  the path), so on the circle and the figure-eight it trails the reference by ≈ 0.5 s, where
-  the PID, fed the path's velocity and acceleration, keeps up; the seed's NMPC gets the whole
-  reference trajectory.
+- **Attitude targets** (OFFBOARD SET_ATTITUDE_TARGET) are flown by the selected controller's
+  own attitude stage: the cascade's, or the composite's channels. The NMPC does not fly them
+  (its model tracks states; a target with a fixed thrust is not one): under QS_CTRL = 2 the
+  cascade's attitude stage flies an attitude target and the NMPC takes over when it ends.
+- **Seed 001's initial attitude** is a holding stand in the simulator (simulator/rig.py): the
+  vehicle is held still at (0.2, 0.2, 0.2) rad, 1 m above the ground, arms there and is let go.
+  Seed 002's 10° disturbances are flown as an attitude target followed by a release, so the
+  vehicle also carries the lateral speed the tilt built up.
+- **The NMPC's reference over its horizon is extrapolated** from the setpoint's position,
+  velocity and acceleration (autopilot/control/nmpc.py `_reference`); the seed's NMPC is
+  given the reference trajectory itself. On the circle and figure-eight the extrapolation
+  is within centimetres of the path over the 0.72 s horizon.
 - **Scale and units**: the seed 002 vehicle is a 24 kg VTOL hovering at 100 m; ours is a 1.5 kg
   quad at 5 m. Seed 000's disturbance "of magnitude 1" has no unit (we use 1° on the measured
   angle in process and 0.05 N·m of pitch torque everywhere). Seed 001 gives no path sizes or

@@ -10,9 +10,8 @@ print the same numbers from the same code.
   UDP), the vehicle airborne at 10 m: the composite's attitude/altitude controller in each mode,
   and the PX4-structured cascade's attitude + rate loops for reference.
 
-These are what a SITL flight cannot give: the vehicle flies an OFFBOARD attitude target with
-the cascade's attitude stage whichever controller QS_CTRL selects (autopilot/node.py), so the
-seed's PID vs MPC vs composite comparison of the *attitude* channel is only here.
+These isolate the controller from what a SITL flight adds (sensor noise, the EKF, the link):
+the same comparison flown for real is seed000.py's SITL flights.
 """
 from __future__ import annotations
 

@@ -37,7 +37,7 @@ class FlightSpec:
     controller: int = 0
     params: dict = field(default_factory=dict)
     sim_params: dict = field(default_factory=dict)
-    takeoff_alt_m: float = 5.0
+    takeoff_alt_m: float | None = 5.0   # None: armed where it starts (the holding stand)
     seed: int = 1
 
     def config(self, instance: int) -> SitlConfig:

@@ -2,12 +2,12 @@
 5 s and a step disturbance at 5 s — PID vs MPC vs composite.
 
 Two sources, said apart in the report:
-* a SITL flight: OFFBOARD SET_ATTITUDE_TARGET pitch 10° (then 8°), and 10° again with a
-  0.05 N·m pitch torque step from the simulator (SIM_DIST_TY) 5 s in. The vehicle flies
-  attitude targets with the cascade's attitude stage whatever QS_CTRL selects
-  (autopilot/node.py ``_control``), so this flight is the PID cascade only;
-* the same tests in process (pitch_models: the linear channel and the full dynamics), where
-  the composite's pitch channel can be run in PID-only, MPC-only and composite mode.
+* SITL flights: OFFBOARD SET_ATTITUDE_TARGET pitch 10° (then 8°), and 10° again with a
+  0.05 N·m pitch torque step from the simulator (SIM_DIST_TY) 5 s in; flown once by the
+  PX4-structured cascade (QS_CTRL 0) and three times by seed 000's controller (QS_CTRL 1, whose
+  attitude channels fly attitude targets themselves) in its PID-only, DMC-only and composite
+  modes (QS_CP_MODE, set for the test segments only: takeoff and repositioning fly composite);
+* the same tests in process (pitch_models: the linear channel and the full dynamics).
 """
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ import math
 import numpy as np
 import matplotlib.pyplot as plt
 
+from autopilot.control.composite import MODE_COMPOSITE, MODE_MPC, MODE_PID
 from gcs_scripts.flights import AttitudeTarget
 from quadsitl.step_metrics import recovery, step_metrics
 
@@ -35,7 +36,18 @@ def _step_s(quick: bool) -> float:
     return 2.0 if quick else 5.0     # the seed changes the setpoint at 5 s
 
 
-def _script(step_s: float):
+# The SITL flights: (metrics key, row label, QS_CTRL, QS_CP_MODE during the tests or None).
+SITL_FLIGHTS = (("cascade", "PX4-style cascade (PID)", 0, None),
+                ("pid", "PID only", 1, MODE_PID),
+                ("mpc", "MPC only", 1, MODE_MPC),
+                ("composite", "composite", 1, MODE_COMPOSITE))
+
+
+def _flight_name(key: str) -> str:
+    return f"seed000_pitch_{key}"
+
+
+def _script(step_s: float, cp_mode: int | None):
     def script(f):
         yaw = f.attitude_rpy_rad()[2]
         f.go_to(f.position_ned_m(), yaw, tol_m=0.5)
@@ -43,30 +55,39 @@ def _script(step_s: float):
         def att(deg):
             rpy = (0.0, math.radians(deg), yaw)
             return AttitudeTarget(rpy, f.level_thrust(rpy))
+
+        def test_mode(on: bool):
+            if cp_mode is not None:
+                f.set_param("QS_CP_MODE", cp_mode if on else MODE_COMPOSITE)
         a10, a8 = att(STEP_DEG), att(CHANGE_DEG)
+        test_mode(True)
         seg = f.begin("step", step_s=step_s)
         f.fly(lambda t: a10 if t < step_s else a8, 2 * step_s)
         f.end(seg)
+        test_mode(False)
         f.go_to(f.position_ned_m(), yaw, tol_m=1.0, max_s=20.0)
         # The torque step starts step_s into the next 10° hold, on the simulator's clock
         # (the same clock as the log's), and lasts to its end.
-        t_dist = f.t_s + 0.5 + step_s
         f.v.set_sim_param("SIM_DIST_TY", TORQUE_DIST_NM)
         f.v.set_sim_param("SIM_DIST_DUR", step_s)
+        test_mode(True)
+        t_dist = f.t_s + 0.5 + step_s
         f.v.set_sim_param("SIM_DIST_T0", t_dist)
         f.hold(f.position_ned_m(), 0.5, yaw)
         seg = f.begin("disturbance", t_dist_s=t_dist, step_s=step_s)
         f.fly(lambda t: a10, 2 * step_s)
         f.end(seg)
+        test_mode(False)
         f.go_to(f.position_ned_m(), yaw, tol_m=1.0, max_s=20.0)
     return script
 
 
 def flight_specs(quick: bool):
     # SIM_DIST_T0 must be parked far in the future at start: 0 means "from t = 0".
-    return [FlightSpec("seed000_pitch", _script(_step_s(quick)), controller=0,
+    return [FlightSpec(_flight_name(key), _script(_step_s(quick), mode), controller=ctrl,
                        sim_params={"SIM_DIST_T0": 1e6},
-                       takeoff_alt_m=5.0 if quick else TAKEOFF_ALT_M)]
+                       takeoff_alt_m=5.0 if quick else TAKEOFF_ALT_M)
+            for key, _, ctrl, mode in SITL_FLIGHTS]
 
 
 SEED_COLS = ("seed: overshoot", "seed: settling", "seed: ss error", "seed: robustness")
@@ -85,6 +106,61 @@ def _step_cells(t, y_deg, sp, t0, y0):
                fmt(abs(m.steady_state_error), ".3f", "°")]
 
 
+def _sitl_rows(rec, step_s: float) -> dict:
+    """One SITL flight's step, setpoint-change and disturbance cells and metrics."""
+    fd = rec.fd
+    seg = rec.segment("step")
+    tw, v = window(fd.truth_rpy_rad, seg.t0_s, seg.t0_s + step_s)
+    y = np.degrees(v[:, 1])
+    m1, c1 = _step_cells(tw, y, STEP_DEG, seg.t0_s, float(y[0]))
+    tw2, v2 = window(fd.truth_rpy_rad, seg.t0_s + step_s, seg.t1_s)
+    y2 = np.degrees(v2[:, 1])
+    _, c2 = _step_cells(tw2, y2, CHANGE_DEG, seg.t0_s + step_s, STEP_DEG)
+    dseg = rec.segment("disturbance")
+    tw3, v3 = window(fd.truth_rpy_rad, dseg.t0_s, dseg.t1_s)
+    y3 = np.degrees(v3[:, 1])
+    t_dist = dseg.info["t_dist_s"]
+    r = recovery(tw3, y3, STEP_DEG, t_dist, ref_size=STEP_DEG)
+    pre = y3[(tw3 < t_dist) & (tw3 >= t_dist - 0.2)]
+    pre_err = float(np.abs(STEP_DEG - pre).max()) if len(pre) else math.nan
+    final_err = abs(STEP_DEG - float(np.mean(y3[tw3 > tw3[-1] - 1.0])))
+    return {"step": c1, "change": c2,
+            "dist": [fmt(pre_err, ".3f", "°"), fmt(r.peak_deviation, ".3f", "°"),
+                     fmt(r.recovery_time_s, ".2f"), fmt(final_err, ".3f", "°")],
+            "metrics": {"final_deg": float(np.mean(y[tw > tw[-1] - 1.0])),
+                        "overshoot_pct": m1.overshoot_pct, "rise_s": m1.rise_time_s,
+                        "change_final_deg": float(np.mean(y2[tw2 > tw2[-1] - 1.0])),
+                        "dist_peak_deg": r.peak_deviation,
+                        "dist_final_err_deg": final_err}}
+
+
+def _sitl_figure(sec: Section, traces, step_s: float, out_dir: str) -> None:
+    fig, axes = plt.subplots(2, 1, figsize=(9, 7))
+    for ax, seg_name, title in ((axes[0], "step", f"10° step, 8° at {step_s:.0f} s"),
+                                (axes[1], "disturbance",
+                                 f"10° hold, {TORQUE_DIST_NM} N·m torque step")):
+        for i, (label, rec) in enumerate(traces):
+            s = rec.segment(seg_name)
+            tt, vv = window(rec.fd.truth_rpy_rad, s.t0_s - 0.5, s.t1_s)
+            if i == 0:
+                ts, vs = rec.sent_attitude(s.t0_s - 0.5, s.t1_s)
+                ax.step(ts - s.t0_s, np.degrees(vs[:, 1]), "k--", where="post", lw=1,
+                        label="attitude target sent")
+                if "t_dist_s" in s.info:
+                    ax.axvline(s.info["t_dist_s"] - s.t0_s, color="r", lw=0.8,
+                               label="torque step")
+            ax.plot(tt - s.t0_s, np.degrees(vv[:, 1]), lw=1.2, label=label)
+        ax.set_ylabel("pitch, truth (°)")
+        ax.set_title(f"SITL flights: {title}")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    axes[1].set_xlabel("time since the segment began (s)")
+    fig.tight_layout()
+    sec.figure(fig, out_dir, "seed000_sitl_pitch.png",
+               "Seed 000 on the SITL vehicle, four controllers: pitch step, setpoint change "
+               "and torque step")
+
+
 def analyse(records, out_dir: str, quick: bool) -> Section:
     sec = Section(NAME, TITLE)
     step_s = _step_s(quick)
@@ -99,71 +175,40 @@ the mean of the last second. The seed gives no units for the disturbance; its an
 degrees, so on the linear channel we apply 1° on the measured angle, and because a real
 vehicle is disturbed by torques, {TORQUE_DIST_NM} N·m on the pitch torque everywhere.
 
-**What is a SITL flight here and what is not.** The vehicle flies OFFBOARD attitude targets
-with the cascade's attitude stage whichever controller `QS_CTRL` selects, so the real flight
-(table A) is the PID cascade alone. The composite and MPC-only columns come from the same
-controller code run in process on the linear channel (table B) and on the simulator's full
-nonlinear dynamics without the UDP link (table C; `bench/controllers.py` prints the same).
+**What is a SITL flight here and what is not.** Tables A and A' are SITL flights, one
+vehicle each: the PX4-structured cascade (its attitude P loop and rate PID), and seed 000's
+controller (`QS_CTRL` 1), whose own pitch, roll and yaw channels fly the attitude targets, in
+its three modes (`QS_CP_MODE` 1 PID only, 2 DMC only, 0 composite, set over MAVLink for the
+test segments). The same controller code is also run in process on the linear channel
+(table B) and on the simulator's full nonlinear dynamics without the UDP link (table C;
+`bench/controllers.py` prints the same), where there is no sensor noise and no EKF.
 """)
-    # -- A: SITL flight ----------------------------------------------------------------------
-    rec = records.get("seed000_pitch")
-    if rec is not None:
-        fd = rec.fd
-        t, rpy = fd.truth_rpy_rad.t_s, fd.truth_rpy_rad.v
-        seg = rec.segment("step")
-        tw, v = window(fd.truth_rpy_rad, seg.t0_s, seg.t0_s + step_s)
-        y = np.degrees(v[:, 1])
-        m1, c1 = _step_cells(tw, y, STEP_DEG, seg.t0_s, float(y[0]))
-        tw2, v2 = window(fd.truth_rpy_rad, seg.t0_s + step_s, seg.t1_s)
-        y2 = np.degrees(v2[:, 1])
-        m2, c2 = _step_cells(tw2, y2, CHANGE_DEG, seg.t0_s + step_s, STEP_DEG)
-        dseg = rec.segment("disturbance")
-        tw3, v3 = window(fd.truth_rpy_rad, dseg.t0_s, dseg.t1_s)
-        y3 = np.degrees(v3[:, 1])
-        r = recovery(tw3, y3, STEP_DEG, dseg.info["t_dist_s"], ref_size=STEP_DEG)
-        pre = y3[tw3 < dseg.info["t_dist_s"]][-50:]      # the last 0.2 s before it
-        pre_err = float(np.abs(STEP_DEG - pre).max()) if len(pre) else math.nan
-        final_err = abs(STEP_DEG - float(np.mean(y3[tw3 > tw3[-1] - 1.0])))
-        sec.metrics.update(pitch_sitl_final_deg=float(np.mean(y[tw > tw[-1] - 1.0])),
-                           pitch_sitl_overshoot_pct=m1.overshoot_pct,
-                           pitch_sitl_rise_s=m1.rise_time_s,
-                           pitch_sitl_change_final_deg=float(np.mean(y2[tw2 > tw2[-1] - 1.0])),
-                           pitch_sitl_dist_peak_deg=r.peak_deviation)
-        sec.table("A. SITL flight (lockstep, --speed max, EKF), PID cascade, 10° pitch step "
-                  "from hover — ground-truth pitch",
-                  ["test", "rise s", "overshoot %", "settle 2 % s", "|ss error|",
-                   *SEED_COLS],
-                  [["10° step", *c1, *_seed_cells("PID only")],
-                   [f"10° → 8° at {step_s:.0f} s (2° step)", *c2, "—", "—", "—", "—"]])
-        sec.table(f"A'. SITL flight: {TORQUE_DIST_NM} N·m pitch torque step {step_s:.0f} s "
+    # -- A: SITL flights ---------------------------------------------------------------------
+    step_rows, dist_rows, traces = [], [], []
+    for key, label, _, _ in SITL_FLIGHTS:
+        rec = records.get(_flight_name(key))
+        if rec is None:
+            continue
+        row = _sitl_rows(rec, step_s)
+        sec.metrics.update({f"pitch_sitl_{key}_{k}": v for k, v in row["metrics"].items()})
+        step_rows.append([label, "10° step", *row["step"], *_seed_cells(label)])
+        step_rows.append([label, f"10° → 8° at {step_s:.0f} s", *row["change"],
+                          "—", "—", "—", "—"])
+        dist_rows.append([label, *row["dist"],
+                          "recovers within 0.3 s" if label == "composite" else "—"])
+        traces.append((label, rec))
+    if traces:
+        sec.table("A. SITL flights (lockstep, --speed max, EKF), 10° pitch step from hover "
+                  "— ground-truth pitch",
+                  ["controller", "test", "rise s", "overshoot %", "settle 2 % s", "|ss error|",
+                   *SEED_COLS], step_rows)
+        sec.table(f"A'. SITL flights: {TORQUE_DIST_NM} N·m pitch torque step {step_s:.0f} s "
                   "into a 10° hold (SIM_DIST_TY)",
-                  ["controller", "peak deviation", "recovery (±0.2°) s", "|error| at end",
-                   "seed (composite)"],
-                  [["PID cascade (SITL)", fmt(r.peak_deviation, ".3f", "°"),
-                    fmt(r.recovery_time_s, ".2f"), fmt(final_err, ".3f", "°"),
-                    "recovers within 0.3 s, minimal deviation"]],
-                  note=(f"Just before the disturbance the pitch error was {fmt(pre_err, '.3f')}° "
-                        "(sensor noise through the EKF)."))
-        fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=False)
-        for ax, s, label in ((axes[0], seg, "10° step, 8° at %.0f s" % step_s),
-                             (axes[1], dseg, f"10° hold, {TORQUE_DIST_NM} N·m torque step")):
-            tt, vv = window(fd.truth_rpy_rad, s.t0_s - 0.5, s.t1_s)
-            ts, vs = rec.sent_attitude(s.t0_s - 0.5, s.t1_s)
-            te, ve = window(fd.rpy_rad, s.t0_s - 0.5, s.t1_s)
-            ax.step(ts - s.t0_s, np.degrees(vs[:, 1]), "k--", where="post", lw=1,
-                    label="attitude target sent")
-            ax.plot(tt - s.t0_s, np.degrees(vv[:, 1]), lw=1.5, label="pitch (truth)")
-            ax.plot(te - s.t0_s, np.degrees(ve[:, 1]), lw=0.8, alpha=0.7,
-                    label="pitch (EKF estimate)")
-            if "t_dist_s" in s.info:
-                ax.axvline(s.info["t_dist_s"] - s.t0_s, color="r", lw=0.8, label="torque step")
-            ax.set_ylabel("pitch (°)")
-            ax.set_title(f"SITL flight, PID cascade: {label}")
-            ax.grid(True, alpha=0.3)
-            ax.legend(loc="lower right", fontsize=8)
-        axes[1].set_xlabel("time since the step (s)")
-        sec.figure(fig, out_dir, "seed000_sitl_pitch.png",
-                   "Seed 000 on the SITL vehicle: pitch step, setpoint change and torque step")
+                  ["controller", "error before", "peak deviation", "recovery (±0.2°) s",
+                   "|error| at end", "seed"], dist_rows,
+                  note="\"Error before\" is the largest pitch error in the 0.2 s before the "
+                       "torque step: sensor noise through the EKF, the floor of the test.")
+        _sitl_figure(sec, traces, step_s, out_dir)
     # -- B, C: in process ---------------------------------------------------------------------
     sp10, sp8 = math.radians(STEP_DEG), math.radians(CHANGE_DEG)
     curves = {}
@@ -228,7 +273,9 @@ channel's exact step response at 250 Hz; we do not know what made the seed's ove
 gains (1.2/0.5/0.1) on our channel the PID overshoots far more (`bench/controllers.py`, row
 "PID, seed gains"): the gains do not transfer between airframes. The SITL flight adds what
 the seed's simulation lacks — sensor noise through the EKF, motor lag, an open-loop height
-under an attitude target — so its steady-state error is the noise floor, not zero, and the
-cascade's rate loop (not the composite) rejects the torque step there in ~1.5 s.
+under an attitude target — so steady-state errors are the noise floor, not zero. In SITL as in
+the seed, the torque step is where the three differ: the PID alone keeps an offset (its I term
+is slow), the DMC and the composite (which is the DMC once |e| < 0.27°) reject it within a
+fraction of a second, and the PX4-style cascade's rate integrator takes over a second.
 """)
     return sec

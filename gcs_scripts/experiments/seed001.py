@@ -1,12 +1,13 @@
 """Seed 001 (mechanical model + hierarchical PID): hover to 1 m from an initial attitude of
 (0.2, 0.2, 0.2) rad, and the square, cross, lemniscate and circle paths in 3D vs the plan.
 
-The simulator has no initial-attitude option (simulator/cli.py, simulator/params.py), and a
-vehicle on its gear cannot start tilted, so the hover test is flown as an attitude
-disturbance: hovering low (0.4 m), the vehicle is put into (0.2, 0.2, 0.2) rad by an OFFBOARD
-attitude target, then released to a position setpoint at 1 m with yaw 0 — the seed's
-"reach 1 m and level from 0.2 rad". Unlike the seed, the vehicle is not at rest when
-released: it has the little lateral speed the tilt built up (≈ 0.3 s of 16° tilt).
+The seed's vehicle has no ground and starts in the air at that attitude. Ours starts on the
+simulator's holding stand (simulator/rig.py, SIM_RIG_*): held still 1 m above the ground at
+(0.2, 0.2, 0.2) rad, where the autopilot boots, aligns its EKF and arms, its motors idling. At
+the release the stand lets go and the position setpoint is 1 m above the release point with
+yaw 0 — the seed's "reach 1 m and level from 0.2 rad", from rest. The motors start from idle
+at the release, so the vehicle first drops a little (their 30 ms lag), which the seed's ideal
+actuators do not.
 """
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ import numpy as np
 import matplotlib.pyplot as plt
 
 from gcs_scripts import seed_paths
-from gcs_scripts.flights import circle_path, lemniscate_path, polyline_path
+from gcs_scripts.flights import (PathPoint, PositionTarget, circle_path, lemniscate_path,
+                                 polyline_path)
 from quadsitl.step_metrics import step_metrics
 
 from .metrics import kick_recovery, rms_ned, tracking, window
@@ -25,8 +27,9 @@ from .runner import FlightSpec
 
 NAME = "seed001"
 TITLE = "Seed 001 — hover from 0.2 rad, and path tracking in 3D"
-KICK_RAD = (0.2, 0.2, 0.2)
-HOVER_ALT_M, START_ALT_M, PATH_ALT_M = 1.0, 0.4, 5.0
+START_RPY_RAD = (0.2, 0.2, 0.2)
+CLIMB_M, STAND_ALT_M, PATH_ALT_M = 1.0, 1.0, 5.0
+RELEASE_AFTER_S = 0.2          # idle on the stand this long in OFFBOARD, then let go
 
 
 def paths(quick: bool):
@@ -42,18 +45,27 @@ def paths(quick: bool):
 
 def _script(quick: bool):
     def script(f):
-        here = f.position_ned_m()
-        low = (here[0], here[1], -START_ALT_M)
-        f.go_to(low, 0.0, tol_m=0.1)
-        f.attitude_kick(KICK_RAD, (here[0], here[1], -HOVER_ALT_M), 0.0,
-                        recover_s=4.0 if quick else 6.0, name="hover")
+        here = f.position_ned_m()                      # on the stand
+        target = (here[0], here[1], here[2] - CLIMB_M)
+        t_release = f.t_s + RELEASE_AFTER_S
+        f.v.set_sim_param("SIM_RIG_REL", t_release)
+        f.fly(lambda t: PositionTarget(PathPoint(here), 0.0), RELEASE_AFTER_S,
+              until=lambda: f.t_s >= t_release)
+        seg = f.begin("hover", release_t_s=t_release, start_ned_m=here,
+                      hold_pos_ned_m=target, yaw_sp_rad=0.0)
+        f.hold(target, 4.0 if quick else 6.0, 0.0)
+        f.end(seg)
+        f.go_to((here[0], here[1], here[2] - PATH_ALT_M), 0.0, tol_m=0.3)
         for p in paths(quick):
             f.fly_path(p, settle_s=1.0)
     return script
 
 
 def flight_specs(quick: bool):
-    return [FlightSpec("seed001", _script(quick), controller=0, takeoff_alt_m=HOVER_ALT_M)]
+    stand = {"SIM_RIG_REL": 1e6, "SIM_RIG_ALT": STAND_ALT_M, "SIM_RIG_ROLL": START_RPY_RAD[0],
+             "SIM_RIG_PITCH": START_RPY_RAD[1], "SIM_RIG_YAW": START_RPY_RAD[2]}
+    return [FlightSpec("seed001", _script(quick), controller=0, sim_params=stand,
+                       takeoff_alt_m=None)]
 
 
 def analyse(records, out_dir: str, quick: bool) -> Section:
@@ -69,30 +81,34 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
     pos = fd.truth_pos_ned_m.at(t)
     kr = kick_recovery(t, rpy, fd.pos_ned_m.at(t), (0.0, 0.0, seg.info["yaw_sp_rad"]), hold,
                        seg.t0_s)
-    alt = -pos[:, 2]
-    # The EKF's height is what the position loop holds; the truth differs by its error.
-    est_alt = -fd.pos_ned_m.at(t)[:, 2]
-    m = step_metrics(t, est_alt, HOVER_ALT_M, t0=seg.t0_s, y0=float(est_alt[0]), band=0.05 /
-                     max(1e-3, abs(HOVER_ALT_M - float(est_alt[0]))))
-    reach = np.nonzero(est_alt >= HOVER_ALT_M - 0.05)[0]
+    # Heights above the release point. The EKF's is what the position loop holds; the
+    # truth differs by the estimator's error.
+    z0_est = float(seg.info["start_ned_m"][2])
+    est_climb = -(fd.pos_ned_m.at(t)[:, 2] - z0_est)
+    climb = -(pos[:, 2] - float(pos[0, 2]))
+    m = step_metrics(t, est_climb, CLIMB_M, t0=seg.t0_s, y0=float(est_climb[0]),
+                     band=0.05 / CLIMB_M)
+    reach = np.nonzero(est_climb >= CLIMB_M - 0.05)[0]
     t_reach = float(t[reach[0]] - seg.t0_s) if len(reach) else math.nan
     tilt = np.degrees(np.abs(rpy[:, :2])).max(axis=1)
     lv = np.nonzero(tilt < 1.0)[0]
     t_level_first = float(t[lv[0]] - seg.t0_s) if len(lv) else math.nan
     start_rpy = np.degrees(rpy[0])
     sec.metrics.update(hover_time_to_1m_s=t_reach, hover_level_s=kr.level_time_s,
-                       hover_final_alt_m=float(alt[-1]))
-    sec.table("Hover: released at 0.4 m from the attitude below, position setpoint 1 m, yaw 0 "
-              "(PID cascade, SITL flight)",
+                       hover_final_alt_m=float(climb[-1]), hover_drop_m=float(-climb.min()))
+    sec.table("Hover: released from the stand at the attitude below, position setpoint 1 m "
+              "above the release point, yaw 0 (PID cascade, SITL flight)",
               ["quantity", "ours", "seed 001"],
               [["attitude at release (roll, pitch, yaw)",
                 ", ".join(f"{a:.1f}°" for a in start_rpy), "(11.5°, 11.5°, 11.5°) = 0.2 rad"],
+               ["drop before the motors catch it (truth)", fmt(float(-climb.min()), ".3f", " m"),
+                "— (ideal actuators)"],
                ["time to reach 1 m − 5 cm (EKF height)", fmt(t_reach, ".2f", " s"),
                 "< 1 s (from its initial state)"],
                ["time to settle within ±5 cm of 1 m (EKF height)",
                 fmt(m.settling_time_s, ".2f", " s"), "—"],
                ["height overshoot", fmt(m.overshoot_pct, ".1f", " %"), "—"],
-               ["true height at the end (EKF error included)", fmt(float(alt[-1]), ".2f", " m"),
+               ["true climb at the end (EKF error included)", fmt(float(climb[-1]), ".2f", " m"),
                 "1 m"],
                ["roll and pitch first within 1°", fmt(t_level_first, ".2f", " s"),
                 "\"maintained to zero rapidly\""],
@@ -103,23 +119,23 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
               note="The yaw has to turn back 11.5° at the yaw rate limit and is the last angle "
                    "to settle.")
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    tt, vv = window(fd.truth_rpy_rad, seg.info["kick_t0_s"] - 0.5, seg.t1_s)
+    tt, vv = window(fd.truth_rpy_rad, seg.t0_s - 0.5, seg.t1_s)
     for k, n in enumerate(("roll", "pitch", "yaw")):
         axes[0].plot(tt - seg.t0_s, np.degrees(vv[:, k]), label=n)
-    axes[0].axvspan(seg.info["kick_t0_s"] - seg.t0_s, 0.0, color="0.85", label="attitude target")
+    axes[0].axvspan(-0.5, 0.0, color="0.85", label="on the stand")
     axes[0].set_ylabel("angle (°, truth)")
     axes[0].grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
-    ta, va = window(fd.truth_pos_ned_m, seg.info["kick_t0_s"] - 0.5, seg.t1_s)
-    te, ve = window(fd.pos_ned_m, seg.info["kick_t0_s"] - 0.5, seg.t1_s)
-    axes[1].plot(ta - seg.t0_s, -va[:, 2], label="height (truth)")
-    axes[1].plot(te - seg.t0_s, -ve[:, 2], label="height (EKF)", alpha=0.7)
-    axes[1].axhline(HOVER_ALT_M, color="k", ls="--", lw=0.8, label="setpoint 1 m")
-    axes[1].set_ylabel("height (m)")
+    ta, va = window(fd.truth_pos_ned_m, seg.t0_s - 0.5, seg.t1_s)
+    te, ve = window(fd.pos_ned_m, seg.t0_s - 0.5, seg.t1_s)
+    axes[1].plot(ta - seg.t0_s, -(va[:, 2] - float(pos[0, 2])), label="climb (truth)")
+    axes[1].plot(te - seg.t0_s, -(ve[:, 2] - z0_est), label="climb (EKF)", alpha=0.7)
+    axes[1].axhline(CLIMB_M, color="k", ls="--", lw=0.8, label="setpoint +1 m")
+    axes[1].set_ylabel("height above the release point (m)")
     axes[1].set_xlabel("time since the release (s)")
     axes[1].grid(True, alpha=0.3)
     axes[1].legend(fontsize=8)
-    axes[0].set_title("Seed 001 hover: from (0.2, 0.2, 0.2) rad at 0.4 m to level at 1 m")
+    axes[0].set_title("Seed 001 hover: released at (0.2, 0.2, 0.2) rad, level 1 m higher")
     sec.figure(fig, out_dir, "seed001_hover.png", "Seed 001 hover test on the SITL vehicle")
 
     rows = []

@@ -43,7 +43,7 @@ def _paths(laps: float):
             "figure-eight": figure_eight_path(laps, ALT_M)}
 
 
-def _script(laps, which_paths, kicks, step: bool, hold_s: float, ctrl: int):
+def _script(laps, which_paths, kicks, step: bool, hold_s: float):
     def script(f):
         f.go_to(HOLD, 0.0)
         for name, p in _paths(laps).items():
@@ -58,7 +58,7 @@ def _script(laps, which_paths, kicks, step: bool, hold_s: float, ctrl: int):
         for k in kicks:
             f.go_to(HOLD, 0.0, tol_m=0.15, settle_s=2.0)
             f.attitude_kick(tuple(math.radians(a) for a in KICKS[k]), HOLD, 0.0,
-                            recover_s=hold_s, name="kick " + k, controller=ctrl)
+                            recover_s=hold_s, name="kick " + k)
     return script
 
 
@@ -71,7 +71,7 @@ def _spec(name, ctrl, states, noise, quick, which=("circle", "figure-eight"),
     laps = _laps(quick)
     hold_s = 4.0 if quick else 8.0
     params = {"QS_NMPC_STATES": states} if ctrl == 2 else {}
-    return FlightSpec(name, _script(laps, which, kicks, step, hold_s, ctrl), controller=ctrl,
+    return FlightSpec(name, _script(laps, which, kicks, step, hold_s), controller=ctrl,
                       params=params, sim_params={} if noise else dict(NOISE_OFF),
                       takeoff_alt_m=ALT_M)
 
@@ -277,8 +277,9 @@ column checks who really flew.
                    "angles: within 70 s, no vibration; single angles leave 1e-14-level "
                    "oscillations), the PID \"was able to recover quickly\" — no numbers to "
                    "compare. Angles are the truth; drift and height error the EKF position "
-                   "(the controller's). The NMPC flights fly the kick itself with QS_CTRL = 0 "
-                   "and select the NMPC again 0.04 s after the release (see Limitations).")
+                   "(the controller's). Under the NMPC the cascade's attitude stage flies the "
+                   "kick itself (the NMPC does not fly attitude targets); the NMPC takes over "
+                   "at the release.")
     if kick_curves:
         names = [k for k in KICKS if any(kk == k for _, kk in kick_curves)]
         fig, axes = plt.subplots(len(names), 1, figsize=(9, 2.6 * len(names) + 0.5),

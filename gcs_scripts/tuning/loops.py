@@ -6,6 +6,11 @@ loops have PX4's overall gain MC_*RATE_K in front of P, I and D, so their effect
 ``K·P``, ``K·I``, ``K·D``; ``to_params`` picks the smallest K ≥ 1 that fits all three within the
 parameters' bounds (K ≤ its maximum) and clamps what still does not fit, saying so.
 
+Ku and Tu: the rate loops go unstable within their parameters' bounds, so their ultimate gain
+is found as Ziegler–Nichols did, by raising P (``UltimateGainSearch``). The outer loops do not
+(MPC_Z_VEL_P_ACC ≤ 15 and MC_ROLL_P ≤ 12 stay stable on this airframe), so theirs is found by
+relay feedback (``RelayProbe``; the vehicle's QS_RLY_* relay in place of the P term).
+
 Excitation and score (``Excitation``): the ultimate-gain probes are kicked by the simulator's
 scheduled step torque/force (SIM_DIST_*, in simulated time, so it lands at the same simulated
 instant whatever the wall clock does) for ``kick_s``. The tuning experiment of the rate loops
@@ -64,6 +69,20 @@ class Excitation:
 
 
 @dataclass(frozen=True)
+class RelayProbe:
+    """Ku and Tu by relay feedback (autopilot/control/relay.py): the vehicle's relay of
+    ``amplitude`` (the loop's output unit) in place of the P term, ``signal`` watched for
+    ``record_s`` after ``settle_s``."""
+    amp_param: str           # QS_RLY_*_AMP
+    hyst_param: str          # QS_RLY_*_HYST
+    amplitude: float
+    hysteresis: float
+    signal: str              # the loop's measured variable (its error's amplitude is Ku's a)
+    settle_s: float = 1.0
+    record_s: float = 4.0
+
+
+@dataclass(frozen=True)
 class Loop:
     name: str
     title: str
@@ -74,6 +93,7 @@ class Loop:
     excitation: Excitation
     zn_rule: str = "pid"     # default rule; a P-only loop has "p"
     probe_start: float = 20.0
+    relay: RelayProbe | None = None   # Ku by relay feedback instead of raising P
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -155,13 +175,15 @@ LOOPS = {
               Excitation("SIM_DIST_FD", kick_value=10.0, kick_s=0.1, step_value=6.0, step_s=1.5,
                          window_s=5.0, probe_signal="vz", signal="alt", probe_window_s=3.0,
                          noise_floor=0.01, runaway=5.0),
-              probe_start=4.0),
+              probe_start=4.0,
+              relay=RelayProbe("QS_RLY_Z_AMP", "QS_RLY_Z_HYST", 2.0, 0.01, "vz")),
     "roll": Loop("roll", "roll attitude", "MC_ROLL_P", None, None, None,
                  Excitation("SIM_DIST_TX", kick_value=0.2, kick_s=0.05, step_value=0.3,
                             step_s=1.0, window_s=3.0, probe_signal="roll", signal="roll",
                             probe_window_s=3.0, noise_floor=0.002, runaway=1.0,
                             reference="roll_sp"),
-                 zn_rule="p", probe_start=3.0),
+                 zn_rule="p", probe_start=3.0,
+                 relay=RelayProbe("QS_RLY_ROLL_AMP", "QS_RLY_ATT_HYST", 0.5, 0.002, "roll")),
 }
 
 

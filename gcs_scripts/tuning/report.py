@@ -52,16 +52,27 @@ def render(summary: dict) -> str:
         out.append(f"Excitation: {L['excitation']}.")
         out.append("")
         z = L["zn"]
-        out += ["### Ziegler–Nichols", "",
-                "| probe gain | response | period (s) | amplitude ratio / period |",
-                "|---|---|---|---|"]
-        for p in z["probes"]:
-            out.append(f"| {_f(p['gain'])} | {p.get('kind', 'failed')} | "
-                       f"{_f(p.get('period_s'))} | {_f(p.get('ratio_per_period'))} |")
+        relay = z.get("method") == "relay"
+        out += ["### Ziegler–Nichols", ""]
+        if relay:
+            out += ["| relay amplitude | limit cycle | period (s) | amplitude | Ku = 4d/(πa) |",
+                    "|---|---|---|---|---|"]
+            for p in z["probes"]:
+                out.append(f"| {_f(p.get('relay_amplitude'))} | {p.get('kind', 'failed')} | "
+                           f"{_f(p.get('period_s'))} | {_f(p.get('amplitude'))} | "
+                           f"{_f(p.get('ku'))} |")
+        else:
+            out += ["| probe gain | response | period (s) | amplitude ratio / period |",
+                    "|---|---|---|---|"]
+            for p in z["probes"]:
+                out.append(f"| {_f(p['gain'])} | {p.get('kind', 'failed')} | "
+                           f"{_f(p.get('period_s'))} | {_f(p.get('ratio_per_period'))} |")
         out.append("")
         if z["found"]:
+            how = "relay feedback" if relay else \
+                f"bracket {_f(z['bracket'][0])} … {_f(z['bracket'][1])}"
             out.append(f"Ku = **{_f(z['ku'])}**, Tu = **{_f(z['tu'])} s** "
-                       f"(bracket {_f(z['bracket'][0])} … {_f(z['bracket'][1])}); rule "
+                       f"({how}); rule "
                        f"{z['rule'].upper()}: Kp = {_f(z['gains'][0])}, Ki = {_f(z['gains'][1])}, "
                        f"Kd = {_f(z['gains'][2])}.")
         else:

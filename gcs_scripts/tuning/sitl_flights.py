@@ -225,6 +225,27 @@ def probe_flight(loop: Loop, gain: float, conditions: dict, instance=None) -> di
             "amplitude": osc.amplitude, "half_cycles": osc.half_cycles, "t0": t0}
 
 
+def relay_flight(loop: Loop, conditions: dict, instance=None) -> dict:
+    """Hover, put the vehicle's relay in place of the loop's P term, and measure the limit
+    cycle of the loop's signal: Ku = 4·d / (π·a), Tu its period (relay.py)."""
+    r = loop.relay
+    params = {n: v for n, v in loop.probe_params(1.0).items() if n not in (loop.p, loop.k)}
+    params.update({r.hyst_param: r.hysteresis, r.amp_param: r.amplitude})   # I, D as a probe's
+    t, y, _, t0 = _fly(loop, params, conditions, r.signal, "pre", 0.0, 0.004,
+                       r.settle_s + r.record_s, instance, late=(r.amp_param,))
+    sel = t >= t0 + r.settle_s
+    t, y = t[sel], y[sel]
+    if len(t) < 50:
+        raise FlightError(f"{len(t)} samples of {r.signal} in the relay's record")
+    osc = detect_oscillation(t, y, noise_floor=loop.excitation.noise_floor)
+    a, b = np.polyfit(t - t[0], y, 1)
+    amp = math.sqrt(2.0) * float(np.std(y - (a * (t - t[0]) + b)))   # of a sinusoid
+    ku = 4.0 * r.amplitude / (math.pi * amp) if amp > 0 else math.nan
+    return {"method": "relay", "relay_amplitude": r.amplitude, "kind": osc.kind,
+            "period_s": osc.period_s, "amplitude": amp, "half_cycles": osc.half_cycles,
+            "ku": ku, "t0": t0, "samples": int(len(t))}
+
+
 def step_flight(loop: Loop, params: dict, conditions: dict, cost: str = "itae",
                 instance=None) -> dict:
     e = loop.excitation

@@ -134,10 +134,11 @@ def quat_from_euler(roll: float, pitch: float, yaw: float):
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
 
-@pytest.mark.parametrize("controller", [0, 2], ids=["pid", "nmpc"])
+@pytest.mark.parametrize("controller", [0, 1, 2], ids=["pid", "composite", "nmpc"])
 def test_offboard_attitude_and_rate_targets_are_flown_and_position_control_resumes(
         vehicle_factory, controller):
-    # With the NMPC selected the attitude stage of the cascade flies the targets all the same.
+    # The composite flies attitude targets with its own channels; under the NMPC the
+    # cascade's attitude stage flies them (QS_FLY says who).
     v = vehicle_factory(ap_args=("--param", f"QS_CTRL={controller}",
                                  "--param", "QS_NMPC_BUDGET=200"))
     airborne(v)
@@ -153,9 +154,12 @@ def test_offboard_attitude_and_rate_targets_are_flown_and_position_control_resum
     # Pitch 8° nose down at hover thrust: the attitude follows and the vehicle speeds forward.
     nose_down = attitude_target(v, quat_from_euler(0, math.radians(-8), yaw), hover)
     x0 = v.last["LOCAL_POSITION_NED"].x
+    mark = len(v.log)
     stream(v, nose_down, 60.0, until=lambda: abs(v.last["LOCAL_POSITION_NED"].x - x0) > 4.0)
     att = v.last["ATTITUDE"]
     assert att.pitch == pytest.approx(math.radians(-8), abs=math.radians(2))
+    flying = v.wait_message("NAMED_VALUE_FLOAT", lambda m: m.name == "QS_FLY", since=mark)
+    assert flying.value == {0: 0, 1: 1, 2: 0}[controller]      # CONTROLLER_CODES
     lp = v.last["LOCAL_POSITION_NED"]
     heading = (math.cos(yaw), math.sin(yaw))
     assert (lp.vx * heading[0] + lp.vy * heading[1]) > 1.0        # forward, along the heading

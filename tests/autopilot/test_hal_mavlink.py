@@ -149,9 +149,11 @@ def test_a_tick_comes_in_send_order_and_other_messages_are_counted_as_ignored(hi
     gps = mavlink2.MAVLink_hil_gps_message(7_000_000, 3, 1, 2, 3, 100, 100, 0, 0, 0, 0,
                                            65535, 10, 0, 0)
     hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
-    readings = send(gps, hb, _hil_sensor())
+    other = mavlink2.MAVLink_system_time_message(0, 0)
+    readings = send(gps, hb, other, _hil_sensor())
     assert [r.kind for r in readings] == [KIND_GNSS, KIND_IMU]
     assert hal.link.counters.ignored_messages == 1
+    assert hal.beats == 1   # a heartbeat is the simulator's proof of life (a paused one)
 
 
 def test_write_actuators_is_one_lockstep_hil_actuator_controls():

@@ -52,13 +52,16 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
             if not name.endswith(("_level_s", "_recovery_s")):
                 assert v is not None and math.isfinite(v), (seed, name, v)
     s0, s1, s2 = metrics["seed000"], metrics["seed001"], metrics["seed002"]
-    # The real vehicle's pitch reaches the 10° step and the 8° setpoint after it.
-    assert s0["pitch_sitl_final_deg"] == pytest.approx(10.0, abs=1.0)
-    assert s0["pitch_sitl_change_final_deg"] == pytest.approx(8.0, abs=1.0)
-    assert s0["pitch_sitl_rise_s"] < 1.0
+    # Each controller flies the vehicle's pitch to the 10° step and the 8° setpoint after it.
+    for ctrl in ("cascade", "pid", "mpc", "composite"):
+        assert s0[f"pitch_sitl_{ctrl}_final_deg"] == pytest.approx(10.0, abs=1.0), ctrl
+        assert s0[f"pitch_sitl_{ctrl}_change_final_deg"] == pytest.approx(8.0, abs=1.0), ctrl
+        assert s0[f"pitch_sitl_{ctrl}_rise_s"] < 1.0, ctrl
+    # The seed's robustness column: the composite rejects the torque step better than PID alone.
+    assert s0["pitch_sitl_composite_dist_final_err_deg"] < s0["pitch_sitl_pid_dist_final_err_deg"]
     # Seed 000 in process: the composite does not overshoot more than PID alone.
     assert s0["C_composite_overshoot_pct"] <= s0["C_pid_overshoot_pct"] + 1.0
-    # Seed 001: from 0.2 rad at 0.4 m the vehicle is at 1 m and level within seconds.
+    # Seed 001: released from the stand at 0.2 rad, it climbs 1 m and levels within seconds.
     assert s1["hover_time_to_1m_s"] < 5.0
     assert s1["hover_final_alt_m"] == pytest.approx(1.0, abs=0.5)
     for p in ("square", "cross", "lemniscate", "circle"):

@@ -30,6 +30,14 @@ class FakeVehicle:
                 "growth_rate_per_s": 5.0 if grow else -5.0,
                 "ratio_per_period": 1.3 if grow else 0.7, "amplitude": 0.1, "half_cycles": 20}
 
+    def relay(self, loop, cond):
+        self.flights.append(("relay", loop.name))
+        return {"method": "relay", "relay_amplitude": loop.relay.amplitude, "kind": self.relay_kind,
+                "period_s": 0.13, "amplitude": 0.033, "half_cycles": 60,
+                "ku": 4 * loop.relay.amplitude / (math.pi * 0.033), "t0": 20.0, "samples": 1000}
+
+    relay_kind = "sustained"
+
     def step(self, loop, params, cond, cost="itae"):
         self.flights.append(("step", dict(params), cond["seed"]))
         kp, ki, kd = loop.effective(params).as_tuple()
@@ -46,6 +54,7 @@ def fake(monkeypatch):
     monkeypatch.setattr(tune, "probe_flight", v.probe)
     monkeypatch.setattr(tune, "step_flight", v.step)
     monkeypatch.setattr(tune, "rate_step_flight", v.step)
+    monkeypatch.setattr(tune, "relay_flight", v.relay)
     return v
 
 
@@ -113,18 +122,39 @@ def test_zn_method_writes_the_zn_gains(tmp_path, fake):
     assert "tuned" not in summary["per_loop"]["rollrate"]["gain_sets"]
 
 
-def test_a_loop_that_never_oscillates_is_searched_around_its_defaults(tmp_path, fake,
-                                                                       monkeypatch):
+def test_an_outer_loop_takes_ku_from_one_relay_flight_and_clamps_zn_to_the_bounds(tmp_path,
+                                                                                  fake):
+    assert tune.main(["--method", "zn", "--quick", *_args(tmp_path)[:1], "z",
+                      *_args(tmp_path)[2:]]) == 0
+    assert [f for f in fake.flights if f[0] in ("probe", "relay")] == [("relay", "z")]
+    zn = json.loads((tmp_path / "t.json").read_text())["per_loop"]["z"]["zn"]
+    assert zn["found"] and zn["method"] == "relay"
+    assert zn["ku"] == pytest.approx(4 * 2.0 / (math.pi * 0.033)) and zn["tu"] == 0.13
+    assert zn["gains"][0] == pytest.approx(0.6 * zn["ku"])                 # seed 002's PID row
+    assert zn["params"]["MPC_Z_VEL_P_ACC"] == bounds("MPC_Z_VEL_P_ACC")[1]  # clamped, and said
+    assert any("MPC_Z_VEL_P_ACC" in n and "clamped" in n for n in zn["notes"])
+    assert "relay feedback" in (tmp_path / "t.md").read_text()
+
+
+def test_a_loop_without_a_limit_cycle_is_searched_around_its_defaults(tmp_path, fake):
+    fake.relay_kind = "none"
+    assert tune.main(["--method", "ga", "--quick", "--budget", "5",
+                      *_args(tmp_path)[:1], "z", *_args(tmp_path)[2:]]) == 0
+    L = json.loads((tmp_path / "t.json").read_text())["per_loop"]["z"]
+    assert not L["zn"]["found"] and "no limit cycle" in L["zn"]["reason"]
+    assert L["baseline_name"] == "default" and "tuned" in L["gain_sets"]
+    assert "rand1bin" in L["search"]["optimiser"]
+
+
+def test_a_rate_loop_that_never_oscillates_says_ku_is_beyond_its_bounds(tmp_path, fake,
+                                                                         monkeypatch):
     def stable(loop, gain, cond):
         r = fake.probe(loop, 1.0, cond)
         return {**r, "gain": gain, "kind": "decaying"}
     monkeypatch.setattr(tune, "probe_flight", stable)
-    assert tune.main(["--method", "ga", "--quick", "--budget", "5",
-                      *_args(tmp_path)[:1], "z", *_args(tmp_path)[2:]]) == 0
-    L = json.loads((tmp_path / "t.json").read_text())["per_loop"]["z"]
-    assert not L["zn"]["found"] and "Ku is beyond it" in L["zn"]["reason"]
-    assert L["baseline_name"] == "default" and "tuned" in L["gain_sets"]
-    assert "rand1bin" in L["search"]["optimiser"]
+    assert tune.main(["--method", "zn", "--quick", *_args(tmp_path)]) == 0
+    zn = json.loads((tmp_path / "t.json").read_text())["per_loop"]["rollrate"]["zn"]
+    assert not zn["found"] and "Ku is beyond it" in zn["reason"]
 
 
 def test_a_vehicle_that_does_not_start_aborts_without_recording(tmp_path, fake, monkeypatch,

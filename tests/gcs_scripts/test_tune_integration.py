@@ -70,3 +70,22 @@ def test_quick_tuning_run_writes_loadable_params_beats_zn_where_tuned_and_resume
     assert json.loads((tmp_path / "t.json").read_text())["per_loop"]["rollrate"][
         "gain_sets"] == L["gain_sets"]
     print(f"rerun from the state file: {wall2:.1f} s wall, {flown} flights reused")
+
+
+@pytest.mark.timeout(240)
+def test_relay_flights_find_the_outer_loops_ultimate_gains_beyond_their_bounds():
+    # In process (tests/autopilot/control/test_relay.py) the roll relay's Ku is where P makes
+    # the loop unstable; here the same probe on the real SITL vehicle, through the EKF.
+    from gcs_scripts import tune
+    from gcs_scripts.tuning.loops import LOOPS
+    from gcs_scripts.tuning.sitl_flights import relay_flight
+    cond, _ = tune.conditions(1)
+    roll = relay_flight(LOOPS["roll"], cond)
+    assert roll["kind"] == "sustained"
+    assert 15.0 < roll["ku"] < 45.0 and 0.2 < roll["period_s"] < 0.5
+    assert roll["ku"] > bounds("MC_ROLL_P")[1]
+    z = relay_flight(LOOPS["z"], cond)
+    assert z["kind"] == "sustained" and 0.05 < z["period_s"] < 0.3
+    assert z["ku"] > bounds("MPC_Z_VEL_P_ACC")[1]
+    print(f"\nrelay: roll Ku {roll['ku']:.1f} Tu {roll['period_s']:.3f} s; "
+          f"z Ku {z['ku']:.1f} Tu {z['period_s']:.3f} s")

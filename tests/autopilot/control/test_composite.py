@@ -9,7 +9,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from autopilot.control.cascade import CascadedPid, TrajectorySetpoint, VehicleState
+from autopilot.control.cascade import (AttitudeOverride, CascadedPid, TrajectorySetpoint,
+                                       VehicleState)
 from autopilot.control.channel_models import ChannelModel, LinearChannelPlant
 from autopilot.control.composite import (BRANCH_BLEND, BRANCH_MPC, BRANCH_PID, BRANCH_POS,
                                          MODE_MPC, MODE_PID, CompositeCascade, CompositeParams,
@@ -88,6 +89,26 @@ def pitch_channel(**kw):
     return make_channel(PITCH, cp.rp_kp, cp.rp_ki, cp.rp_kd, cp.rp_r, DmcParams(), cp,
                         math.radians(cp.e_att_deg), math.radians(cp.spj_att_deg),
                         -cp.rp_umax, cp.rp_umax)
+
+
+def test_a_p_increment_cut_by_the_torque_limit_is_applied_when_room_returns():
+    # kp 5, limit 2.5 N·m: a 0.61 rad error asks 3.05 N·m. Back to 0.3 rad, the output must be
+    # the positional P (1.5 N·m), not 2.5 + 5·(0.3 − 0.61) = 0.95 N·m (a lasting offset).
+    c = pitch_channel(mode=MODE_PID, rp_ki=0.0, rp_kd=0.0)
+    c.update(0.0, 0.0, 0.0, DT)
+    assert c.update(0.61, 0.0, 0.0, DT) == pytest.approx(2.5)
+    assert c.update(0.30, 0.0, 0.0, DT) == pytest.approx(1.5)
+    assert c.update(0.0, 0.0, 0.0, DT) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_i_increment_is_dropped_at_the_limit():
+    c = pitch_channel(mode=MODE_PID, rp_kp=0.0, rp_kd=0.0, rp_ki=100.0)
+    c.update(0.0, 0.0, 0.0, DT)
+    for _ in range(100):                 # 100·0.004·1 rad: 40 N·m asked, 2.5 allowed
+        c.update(1.0, 0.0, 0.0, DT)
+    assert c.output == pytest.approx(2.5)
+    u = c.update(-1.0, 0.0, 0.0, DT)     # comes down at once: nothing wound up
+    assert u == pytest.approx(2.5 - 100.0 * DT)
 
 
 def test_pitch_channel_switches_on_the_degree_threshold_of_the_seed():
@@ -204,6 +225,35 @@ def test_non_finite_estimates_never_reach_the_motors(stepper):
         assert all(math.isfinite(v) for v in st.motor_cmd)
         assert all(math.isfinite(v) for v in st.torque_sp_frd_nm)
     assert st.composite.pitch.u == pytest.approx(good.composite.pitch.u)   # held
+
+
+def _pitch_quat(pitch):
+    return (math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0)
+
+
+def test_an_attitude_target_replaces_the_position_loop_and_its_thrust_is_flown(stepper):
+    hover_at(stepper)
+    c = CompositeCascade(AF)
+    hold = TrajectorySetpoint(pos_ned_m=(0.0, 0.0, -10.0), yaw_rad=0.0)
+    fly(stepper, c, hold, 0.2)                       # the position loop ran: its output exists
+    thrust_n = 0.5 * 4 * AF.max_rotor_thrust_n       # the offboard target's thrust
+    ov = AttitudeOverride(_pitch_quat(math.radians(10.0)), (math.nan,) * 3, thrust_n)
+    pitch, sts = [], []
+    for _ in range(int(3.0 / DT)):
+        st = c.update(state_of(stepper), hold, DT, override=ov)
+        stepper.u[0:4] = st.motor_cmd
+        stepper.step()
+        w, x, y, z = stepper.x[6:10]
+        pitch.append(math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))))
+        sts.append(st)
+    # the seed's channel flies the step (its 1.5 s PID window, then the DMC) …
+    assert math.degrees(pitch[-1]) == pytest.approx(10.0, abs=0.3)
+    assert sts[10].composite.pitch.branch == BRANCH_PID
+    assert sts[-1].composite.pitch.branch == BRANCH_MPC
+    # … with the target's thrust, not the position loop's (which would tilt back to hold x)
+    assert sts[-1].thrust_sp_n == pytest.approx(thrust_n)
+    assert c.flies(ov)
+    assert not c.flies(AttitudeOverride((math.nan,) * 4, (0.0, 0.0, 0.6), thrust_n))
 
 
 def test_disarmed_outputs_zero_commands(stepper):

@@ -193,3 +193,30 @@ def test_state_vector_uses_321_euler_angles():
     q = quat_from_euler(0.1, -0.2, 2.5)
     x = state_from_vehicle((1, 2, 3), (4, 5, 6), q, (7, 8, 9))
     assert x == pytest.approx([1, 2, 3, 4, 5, 6, 0.1, -0.2, 2.5, 7, 8, 9])
+
+
+def test_the_reference_preview_tracks_a_circle_without_lag():
+    # r = 5 m at 0.5 rad/s (2.5 m/s, seed 002's circle), the setpoint carrying its velocity and
+    # acceleration as a trajectory does. The preview extrapolates them over the horizon; a
+    # reference held constant over it trailed the circle by 0.57 s (≈ 1.4 m) in SITL.
+    r, w = 5.0, 0.5
+
+    def sp_at(t):
+        c, s = math.cos(w * t), math.sin(w * t)
+        return TrajectorySetpoint(pos_ned_m=(r * c, r * s, -10.0),
+                                  vel_ned_mps=(-r * w * s, r * w * c, 0.0),
+                                  acc_ned_mps2=(-r * w * w * c, -r * w * w * s, 0.0), yaw_rad=0.0)
+    s = new_stepper()
+    hover_at(s)
+    s.x[0] = r
+    c = NmpcCascade(AF, NmpcParams(budget_ms=1000.0))
+    errs = []
+    for k in range(int(8.0 / DT)):
+        sp = sp_at(k * DT)
+        st = c.update(state_of(s), sp, DT)
+        s.u[0:4] = st.motor_cmd
+        s.step()
+        if k * DT > 4.0:                                  # after the start transient
+            errs.append(math.dist(s.x[0:3], sp.pos_ned_m))
+    assert st.active == ACTIVE_NMPC
+    assert math.sqrt(np.mean(np.square(errs))) < 0.1

@@ -1,0 +1,170 @@
+"""Hostile input against the real processes over loopback UDP: every kind is refused and
+counted where an operator sees it (NAMED_VALUE_INT RX_*, SYS_STATUS.errors_comm, the flight
+log), nothing is obeyed, the vehicle keeps answering, and a 10,000-datagram flood during a
+hover moves neither the vehicle nor its loop rate."""
+from __future__ import annotations
+
+import glob
+import math
+import random
+import socket
+import threading
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as MAV
+
+from autopilot.flightlog.reader import read_log
+from autopilot.link_health import NAMES
+from tests.reliability import hostile
+from tests.conftest import free_instance
+from tests.stack import Vehicle
+
+pytestmark = pytest.mark.integration
+
+
+def rx_values(v: Vehicle) -> dict[str, int]:
+    """The latest NAMED_VALUE_INT of each RX_* name the vehicle sent."""
+    out = {}
+    for m in v.log:
+        if m.get_type() == "NAMED_VALUE_INT" and m.name.startswith("RX_"):
+            out[m.name] = m.value
+    return out
+
+
+def send_all(datagrams, ports) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for i, (_, data) in enumerate(datagrams):
+            s.sendto(data, ("127.0.0.1", ports[i % len(ports)]))
+
+
+def test_each_kind_is_refused_counted_and_not_obeyed(spawn):
+    v = Vehicle.start(spawn)
+    try:
+        v.wait(lambda: "SYS_STATUS" in v.last, 30, "SYS_STATUS")
+        per_kind = 5
+        mav, rng = hostile.packer(), random.Random(5)
+        datagrams = [(k, hostile.KINDS[k][0](mav, rng, v.sysid))
+                     for k in hostile.KINDS for _ in range(per_kind)]
+        send_all(datagrams, [18570 + v.instance])
+        want: dict[str, int] = {}
+        for kind, (_, counter) in hostile.KINDS.items():
+            want[NAMES[counter]] = want.get(NAMES[counter], 0) + per_kind
+        v.wait(lambda: all(rx_values(v).get(n) == c for n, c in want.items()), 30,
+               f"RX_* counts {want}")
+        got = rx_values(v)
+        assert got == {**dict.fromkeys(got, 0), **want}, got   # nothing counted twice
+        total = sum(want.values())
+        v.wait(lambda: v.last["SYS_STATUS"].errors_comm >= total, 30, "SYS_STATUS.errors_comm")
+        assert v.last["SYS_STATUS"].drop_rate_comm >= 0
+        # The infinite reposition was answered DENIED, the NaN set left the value alone, the
+        # NAV_LAND for another vehicle got no answer at all, and the vehicle still answers.
+        acks = [m for m in v.log if m.get_type() == "COMMAND_ACK"]
+        assert {a.command: a.result for a in acks} == {
+            MAV.MAV_CMD_DO_REPOSITION: MAV.MAV_RESULT_DENIED}
+        assert v.set_param("MPC_XY_CRUISE", 6.0) == pytest.approx(6.0)
+        assert not v.armed
+        # Found by the fuzzer: an interval asked for a message id beyond MESSAGE_INTERVAL's
+        # uint16 once failed to pack its answer.
+        assert v.command(MAV.MAV_CMD_GET_MESSAGE_INTERVAL, 65536.0) == MAV.MAV_RESULT_DENIED
+    finally:
+        v.close()
+
+
+def test_simulator_survives_hostile_control_link(spawn):
+    """The simulator's control port takes the framing faults (the autopilot's own link to it
+    is lockstep-private), counts them in its BAD_DGRAM status and goes on simulating."""
+    v = Vehicle.start(spawn)
+    try:
+        v.wait(lambda: "BAD_DGRAM" in v.sim_values, 30, "the simulator's status")
+        t0 = v.sim_time_s()
+        datagrams = [d for d in hostile.mixed(400, v.sysid) if d[0] in hostile.FRAMING]
+        send_all(datagrams, [14600 + v.instance])
+        v.wait(lambda: v.sim_values.get("BAD_DGRAM", 0) >= len(datagrams), 30, "BAD_DGRAM")
+        assert v.set_sim_param("SIM_TRUTH_RATE", 20.0) == pytest.approx(20.0)
+        v.wait(lambda: v.sim_time_s() > t0 + 2.0, 30, "simulated time going on")
+    finally:
+        v.close()
+
+
+class Sprayer(threading.Thread):
+    """Sends the hostile datagrams at a fixed wall rate, alternating the GCS and API ports."""
+
+    def __init__(self, datagrams, ports, rate_hz: float):
+        super().__init__(daemon=True)
+        self.datagrams, self.ports, self.period_s = datagrams, ports, 1.0 / rate_hz
+        self.sent = 0
+
+    def run(self) -> None:
+        start = time.monotonic()
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for i, (_, data) in enumerate(self.datagrams):
+                delay = start + i * self.period_s - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                s.sendto(data, ("127.0.0.1", self.ports[i % len(self.ports)]))
+                self.sent += 1
+
+
+def _now(v: Vehicle) -> tuple[float, float]:
+    """(wall, simulated) time with nothing left unread: a truth backlog in our socket (this
+    process descheduled on a loaded machine) would otherwise read as the simulator's delay."""
+    while True:
+        n = len(v.truth)
+        v.pump()
+        if len(v.truth) == n:
+            return time.monotonic(), v.sim_time_s()
+
+
+def _rate(v: Vehicle, seconds: float) -> tuple[float, list]:
+    """(simulated seconds per wall second, truth samples) over ``seconds`` of wall time."""
+    v.wait(lambda: v.truth, 30, "truth")
+    wall0, sim0 = _now(v)
+    first = len(v.truth)
+    while time.monotonic() < wall0 + seconds:
+        v.pump()
+    wall1, sim1 = _now(v)
+    return (sim1 - sim0) / (wall1 - wall0), v.truth[first:]
+
+
+@pytest.mark.slow
+def test_hover_holds_under_10000_hostile_datagrams(spawn, tmp_path):
+    """At --speed 1 the simulator paces 250 Hz ticks at wall time and waits (lockstep) for
+    each answer, so simulated time advancing at wall rate *is* the autopilot's 250 Hz loop
+    keeping up; unlike a --speed max throughput figure it does not depend on what else the
+    machine runs. The flood is 1000 datagrams/s (ten times a busy ground station's rate,
+    ≈ 100/s), half to the GCS port, half to the API port, every kind mixed."""
+    i = free_instance()
+    ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--log-dir", str(tmp_path),
+               "--log-split", "run")
+    spawn("-m", "simulator", "--instance", str(i), "--speed", "1", "--quiet",
+          "--param", "SIM_TRUTH_RATE=50")
+    v = Vehicle(i)
+    n = 10_000
+    try:
+        v.take_off(3.0, settle_s=2.0)
+        base_rate, before = _rate(v, 3.0)
+        ref = [sum(s[k] for s in before) / len(before) for k in (1, 2, 3)]
+        sprayer = Sprayer(hostile.mixed(n, v.sysid), [18570 + i, 14580 + i], 1000.0)
+        sprayer.start()
+        flood_rate, during = _rate(v, n / 1000.0)
+        sprayer.join(30)
+        assert sprayer.sent == n
+        worst = max(math.dist(ref, s[1:]) for s in during)
+        print(f"\nhover error under flood: max {worst:.3f} m; loop rate {250 * flood_rate:.1f} Hz "
+              f"during, {250 * base_rate:.1f} Hz before (sim/wall {flood_rate:.4f} vs "
+              f"{base_rate:.4f})")
+        assert worst < 0.5
+        assert abs(flood_rate - 1.0) < 0.05
+        # Everything counted: the per-category values add up to what was sent.
+        v.wait(lambda: sum(rx_values(v).values()) >= n, 30, "the flood's RX_* counts")
+        assert sum(rx_values(v).values()) == n
+        hb = v.last["HEARTBEAT"]
+        assert v.armed and (hb.custom_mode >> 16) & 0xFF == 4 and hb.custom_mode >> 24 == 3
+    finally:
+        v.close()
+    code, out = ap.stop()
+    assert code == 0, out
+    (path,) = glob.glob(str(tmp_path / "*.mcap"))
+    events = [e for _, e in read_log(path).decoded("/events") if e["kind"] == "link_rejections"]
+    assert events and sum(events[-1][k] for k in NAMES) == n
