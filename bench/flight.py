@@ -47,7 +47,7 @@ def bench_instance(taken: frozenset = frozenset()) -> int:
 
 class BenchVehicle(SitlVehicle):
     """A SitlVehicle whose processes print their exit figures (not ``--quiet``), optionally
-    pinned to ``cores`` once started; ``exit_text`` holds what they printed."""
+    pinned to ``cores``; ``exit_text`` holds what they printed."""
 
     def __init__(self, config: SitlConfig | None = None, cores: set[int] | None = None,
                  **overrides):
@@ -56,15 +56,12 @@ class BenchVehicle(SitlVehicle):
         self.exit_text = ""
 
     def commands(self) -> tuple[list[str], list[str]]:
-        return tuple([a for a in cmd if a != "--quiet"] for cmd in super().commands())
-
-    def start(self, timeout_s: float = 60.0) -> "BenchVehicle":
-        super().start(timeout_s)
-        if self.cores is not None:
-            for p in self.procs:   # every thread: numpy's and casadi's started at import
-                for tid in os.listdir(f"/proc/{p.pid}/task"):
-                    os.sched_setaffinity(int(tid), self.cores)
-        return self
+        # pinned from the start (taskset), so each process sees its one CPU when it decides
+        # whether to busy-poll its partner (autopilot/node.py, simulator/node.py spin_s): one
+        # pinned after start-up spins on the core its partner needs
+        pin = [] if self.cores is None else \
+            ["taskset", "-c", ",".join(str(c) for c in sorted(self.cores))]
+        return tuple(pin + [a for a in cmd if a != "--quiet"] for cmd in super().commands())
 
     def stop(self) -> None:
         stop_processes(self.procs)      # SIGINT: both print their figures and exit

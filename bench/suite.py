@@ -139,18 +139,17 @@ def solver_rows(quick: bool) -> list[dict]:
 
 
 def fleet_rows(quick: bool) -> list[dict]:
+    """``quadsitl run --count N`` (which puts each vehicle's pair on a core of its own when
+    the processes outnumber the cores). Quick: N = 1 and 2, the same code as 4 and 8."""
     window = 1.5 if quick else 10.0
     rows, base = [], None
-    for pinned in (False, True):
-        for n in FLEET_COUNTS:
-            r = fleet_rtf(n, window, pinned, alt_m=2.0 if quick else 5.0)
-            if base is None:
-                base = r["aggregate_rtf"]
-            how = "one quadsitl run per vehicle, pair pinned to a core" if pinned \
-                else "quadsitl run --count N"
-            rows.append(row("fleet", f"N = {n}, {how}", [r["aggregate_rtf"], r["min_rtf"]],
-                            "aggregate / slowest × real", "N = 1, --count",
-                            [r["aggregate_rtf"] / base], "×"))
+    for n in FLEET_COUNTS[:2] if quick else FLEET_COUNTS:
+        r = fleet_rtf(n, window, alt_m=2.0 if quick else 5.0)
+        if base is None:
+            base = r["aggregate_rtf"]
+        rows.append(row("fleet", f"N = {n}, quadsitl run --count N",
+                        [r["aggregate_rtf"], r["min_rtf"]], "aggregate / slowest × real",
+                        "N = 1", [r["aggregate_rtf"] / base], "×"))
     return rows
 
 

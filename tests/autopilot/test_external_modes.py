@@ -165,7 +165,11 @@ def test_offboard_attitude_and_rate_targets_are_flown_and_position_control_resum
     assert (lp.vx * heading[0] + lp.vy * heading[1]) > 1.0        # forward, along the heading
     # Body rates only (attitude ignored): a yaw rate of 0.6 rad/s is flown.
     spin = attitude_target(v, [1, 0, 0, 0], hover, rates=(0.0, 0.0, 0.6), mask=0b1000_0000)
-    stream(v, spin, 3.0)
+    # 2 simulated seconds (a wall-time span is tens of simulated seconds at --speed max on
+    # a quiet machine: at hover thrust and the nose-down tilt held, the vehicle sinks to the
+    # ground meanwhile)
+    t_spin_ms = v.last["ATTITUDE"].time_boot_ms + 2000
+    stream(v, spin, 30.0, until=lambda: v.last["ATTITUDE"].time_boot_ms >= t_spin_ms)
     assert v.last["ATTITUDE"].yawspeed == pytest.approx(0.6, abs=0.15)
     # Back to position setpoints: the position loop takes over and holds a point.
     est = v.last["LOCAL_POSITION_NED"]

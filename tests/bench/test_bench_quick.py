@@ -97,10 +97,8 @@ def test_quick_bench_reports_every_row_with_finite_figures_and_ratios(tmp_path):
 
     fleet = [r for r in rows if r["section"] == "fleet"]
     names = [r["name"] for r in fleet]
-    for n in (1, 2, 4, 8):
-        assert sum(name.startswith(f"N = {n}, ") for name in names) == 2, names
+    assert names == ["N = 1, quadsitl run --count N", "N = 2, quadsitl run --count N"]
     base = fleet[0]["values"][0]
-    assert fleet[0]["name"].startswith("N = 1, quadsitl run --count")
     for r in fleet:
         aggregate, slowest = r["values"]
         assert 0 < slowest <= aggregate
