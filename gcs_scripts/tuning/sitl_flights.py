@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import time
+from contextlib import contextmanager
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -152,6 +153,24 @@ def _step_time(v: SitlVehicle, conditions: dict, after_s: float) -> float:
     return t0
 
 
+@contextmanager
+def _hovering(conditions: dict, instance=None):
+    """(a fresh vehicle hovering at the conditions' height, the simulated time of its step,
+    ``SET_GAINS_BEFORE_S`` from now); link and vehicle failures raise FlightError, with
+    ``setup`` until the hover was reached."""
+    setup = True
+    try:
+        with SitlVehicle(sim_params=_sim_params(conditions), seed=int(conditions.get("seed", 0)),
+                         instance=instance) as v:
+            v.take_off(float(conditions.get("alt", 4.0)), settle_s=0.5)
+            setup = False
+            t0 = _step_time(v, conditions, SET_GAINS_BEFORE_S)
+            _wait_sim(v, t0 - SET_GAINS_BEFORE_S)
+            yield v, t0
+    except (SitlError, LinkError, param_client.ParamError) as exc:
+        raise FlightError(str(exc), setup) from None
+
+
 def _fly(loop: Loop, params: dict, conditions: dict, signal: str, reference: str,
          value: float, duration_s: float, record_s: float, instance=None, late: tuple = ()):
     """Fly, set ``params``, step, record. With ``late`` (a probe) those parameters are set
@@ -163,31 +182,22 @@ def _fly(loop: Loop, params: dict, conditions: dict, signal: str, reference: str
     streams = {msg_type: get}
     if ref_type:
         streams[ref_type] = ref_get
-    setup = True
-    try:
-        with SitlVehicle(sim_params=_sim_params(conditions), seed=int(conditions.get("seed", 0)),
-                         instance=instance) as v:
-            v.take_off(float(conditions.get("alt", 4.0)), settle_s=0.5)
-            setup = False
-            t0 = _step_time(v, conditions, SET_GAINS_BEFORE_S)
-            _wait_sim(v, t0 - SET_GAINS_BEFORE_S)
-            t_set = _set_gains(v, {n: x for n, x in params.items() if n not in late})
-            _fast(v, streams)
-            if late:
-                t_set = _set_gains(v, {n: params[n] for n in late})
-                t0 = round(t_set + RAISE_P_BEFORE_S, 3)
-            else:
-                while t_set + MIN_SETTLE_S > t0:
-                    t0 += 10.0
-            # T0 last: until it is set the far-future T0 of the start keeps the step off;
-            # each twice (one-way datagrams, idempotent)
-            for name, x in (("SIM_DIST_DUR", duration_s), (loop.excitation.dist_param, value),
-                            ("SIM_DIST_T0", t0)):
-                v.set_sim_param(name, x)
-                v.set_sim_param(name, x)
-            rec = _record_until(v, streams, t0 + record_s)
-    except (SitlError, LinkError, param_client.ParamError) as exc:
-        raise FlightError(str(exc), setup) from None
+    with _hovering(conditions, instance) as (v, t0):
+        t_set = _set_gains(v, {n: x for n, x in params.items() if n not in late})
+        _fast(v, streams)
+        if late:
+            t_set = _set_gains(v, {n: params[n] for n in late})
+            t0 = round(t_set + RAISE_P_BEFORE_S, 3)
+        else:
+            while t_set + MIN_SETTLE_S > t0:
+                t0 += 10.0
+        # T0 last: until it is set the far-future T0 of the start keeps the step off;
+        # each twice (one-way datagrams, idempotent)
+        for name, x in (("SIM_DIST_DUR", duration_s), (loop.excitation.dist_param, value),
+                        ("SIM_DIST_T0", t0)):
+            v.set_sim_param(name, x)
+            v.set_sim_param(name, x)
+        rec = _record_until(v, streams, t0 + record_s)
     t, y = (np.asarray(a) for a in rec[msg_type])
     need = t0 + duration_s if late else t0 - 0.05     # a probe is analysed after its kick
     if len(t) < 2 or t[0] > need:
@@ -282,60 +292,51 @@ def rate_step_flight(loop: Loop, params: dict, conditions: dict, cost: str = "it
     r, w = e.step_value, e.step_s
     got = {"ATTITUDE": (lambda m: (m.rollspeed, m.pitchspeed)[axis]),
            "ATTITUDE_TARGET": (lambda m: (m.body_roll_rate, m.body_pitch_rate)[axis])}
-    setup = True
-    try:
-        with SitlVehicle(sim_params=_sim_params(conditions), seed=int(conditions.get("seed", 0)),
-                         instance=instance) as v:
-            v.take_off(float(conditions.get("alt", 4.0)), settle_s=0.5)
-            setup = False
-            t0 = _step_time(v, conditions, SET_GAINS_BEFORE_S)
-            _wait_sim(v, t0 - SET_GAINS_BEFORE_S)
-            t_set = _set_gains(v, params)
-            while t_set + MIN_SETTLE_S > t0:
-                t0 += 10.0
-            _fast(v, got)
+    with _hovering(conditions, instance) as (v, t0):
+        t_set = _set_gains(v, params)
+        while t_set + MIN_SETTLE_S > t0:
+            t0 += 10.0
+        _fast(v, got)
 
-            def send(rate: float) -> None:
-                rates = [0.0, 0.0, 0.0]
-                rates[axis] = rate
-                v.link.mav.set_attitude_target_send(0, v.sysid, 1, RATES_ONLY_MASK,
-                                                    [1.0, 0.0, 0.0, 0.0], *rates, math.nan)
-            for _ in range(3):
-                send(0.0)
-            if v.command(mavlink2.MAV_CMD_DO_SET_MODE,
-                         mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, OFFBOARD_MAIN_MODE, 0) != 0:
-                raise FlightError("OFFBOARD refused", setup=True)
-            phases = [(t0, r), (t0 + w, -r), (t0 + 2 * w, 0.0)]
-            end = t0 + 3 * w
-            out = {k: ([], []) for k in got}
-            current, sent_at = 0.0, 0.0
-            deadline = time.monotonic() + FLIGHT_TIMEOUT_S
-            t_sim = 0.0
-            while t_sim < end:
-                if time.monotonic() > deadline:
-                    raise FlightError(f"the doublet did not finish within {FLIGHT_TIMEOUT_S} s")
-                want = 0.0
-                for start, rate in phases:
-                    if t_sim >= start:
-                        want = rate
-                now = time.monotonic()
-                if want != current or now - sent_at >= SEND_EVERY_S:
-                    send(want)
-                    current, sent_at = want, now
-                m = _pump(v, set(got))
-                if m is None or m.get_type() not in got:
-                    continue
-                ts, ys = out[m.get_type()]
-                t = m.time_boot_ms * 1e-3
-                if ts and t <= ts[-1]:
-                    continue
-                ts.append(t)
-                ys.append(float(got[m.get_type()](m)))
-                if m.get_type() == "ATTITUDE":
-                    t_sim = t
-            v._check_alive()
-    except (SitlError, LinkError, param_client.ParamError) as exc:
-        raise FlightError(str(exc), setup) from None
+        def send(rate: float) -> None:
+            rates = [0.0, 0.0, 0.0]
+            rates[axis] = rate
+            v.link.mav.set_attitude_target_send(0, v.sysid, 1, RATES_ONLY_MASK,
+                                                [1.0, 0.0, 0.0, 0.0], *rates, math.nan)
+        for _ in range(3):
+            send(0.0)
+        if v.command(mavlink2.MAV_CMD_DO_SET_MODE,
+                     mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, OFFBOARD_MAIN_MODE, 0) != 0:
+            raise FlightError("OFFBOARD refused", setup=True)
+        phases = [(t0, r), (t0 + w, -r), (t0 + 2 * w, 0.0)]
+        end = t0 + 3 * w
+        out = {k: ([], []) for k in got}
+        current, sent_at = 0.0, 0.0
+        deadline = time.monotonic() + FLIGHT_TIMEOUT_S
+        t_sim = 0.0
+        while t_sim < end:
+            if time.monotonic() > deadline:
+                raise FlightError(f"the doublet did not finish within {FLIGHT_TIMEOUT_S} s")
+            want = 0.0
+            for start, rate in phases:
+                if t_sim >= start:
+                    want = rate
+            now = time.monotonic()
+            if want != current or now - sent_at >= SEND_EVERY_S:
+                send(want)
+                current, sent_at = want, now
+            m = _pump(v, set(got))
+            if m is None or m.get_type() not in got:
+                continue
+            ts, ys = out[m.get_type()]
+            t = m.time_boot_ms * 1e-3
+            if ts and t <= ts[-1]:
+                continue
+            ts.append(t)
+            ys.append(float(got[m.get_type()](m)))
+            if m.get_type() == "ATTITUDE":
+                t_sim = t
+        v._check_alive()
     return score_rate_doublet(out["ATTITUDE"], out["ATTITUDE_TARGET"], r, e.window_s, cost)
 
 
