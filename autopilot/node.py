@@ -74,6 +74,7 @@ PILOT_MESSAGES = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGE
 NAN3 = (float("nan"),) * 3
 NAN4 = (float("nan"),) * 4
 GCS_DATAGRAMS_PER_POLL = 64   # per link and main-loop pass
+SIGNING_SAVE_S = 60.0         # wall seconds between saves of the signing timestamp
 POSITION_VALID_STD_M = 2.0      # horizontal 1σ below which the local position is usable
 CONTROL_ROWS = {   # the timing budget's controller row: what runs in the answer path
     "pid": "controller (pid: attitude+rate+mixer)",
@@ -154,6 +155,7 @@ class AutopilotNode:
                               default_peer=cfg.api_remote or ("127.0.0.1", 14540 + cfg.instance),
                               multi_peer=True, dialect=mavlink_dev)
         self.signing = self._open_signing(cfg.storage_dir)
+        self._signing_saved_at = time.monotonic()
         self.rx_report = RxReport()
         self.streams = [Stream(self.gcs, GCS_RATES_HZ), Stream(self.api, API_RATES_HZ)]
         if self.sim is not None:
@@ -815,6 +817,7 @@ class AutopilotNode:
             self._next_mission_current_us = self.time_us + 1_000_000
             self.logs.report_errors()   # once a (simulated) second
             self._report_link_health()
+            self._save_signing_timestamp()
             self._reported_mode = mode
             self._send_mission_current()
             for link in (self.gcs, self.api):
@@ -836,6 +839,19 @@ class AutopilotNode:
         self.api.flush_coalesced()
         if self.sim is not None:
             self.sim.flush()
+
+    def _save_signing_timestamp(self) -> None:
+        """The signing timestamp must never go backwards, a crash included (the spec: save it
+        at shutdown and periodically): once a wall minute, the timestamps' own clock."""
+        now = time.monotonic()
+        if now < self._signing_saved_at + SIGNING_SAVE_S:
+            return
+        self._signing_saved_at = now
+        try:
+            self.signing.save()
+        except OSError as exc:
+            self.statustext(f"Signing timestamp not saved: {exc}"[:50],
+                            mavlink2.MAV_SEVERITY_WARNING)
 
     def _report_link_health(self) -> None:
         links = [link for link in (self.gcs, self.api, self.sim) if link is not None]

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 from autopilot.mission.persistence import write_json_atomic
+from quadsitl.atomic_file import remove_leftovers
 from quadsitl.paramspec import ParamError, ParamStore
 
 
@@ -26,6 +27,7 @@ class ParamFile:
 
     def load_into(self, store: ParamStore) -> bool:
         """Apply the file's values; False if there is no file. ParamError names what is wrong."""
+        remove_leftovers(str(self.path))
         if not self.path.exists():
             return False
         try:

@@ -92,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="write the PNG plots and analysis.json here")
     p.add_argument("--connect", metavar="URL",
                    help="analyse live telemetry instead of a log, e.g. udpout:127.0.0.1:18570")
+    tool.add_signing_argument(p)
     p.add_argument("--duration", type=float, default=30.0, metavar="S",
                    help="with --connect: how long to listen (wall seconds, default 30)")
     p.add_argument("--rate", type=float, default=50.0, metavar="HZ",

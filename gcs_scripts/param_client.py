@@ -22,6 +22,7 @@ TYPE_NAMES = {UINT8: "UINT8", INT8: "INT8", UINT16: "UINT16", INT16: "INT16", UI
 NAME_MAX_CHARS = 16
 TIMEOUT_S = 1.0
 RETRIES = 3
+STALE_ECHO_S = 0.3       # a mismatching echo: wait this long for the matching one behind it
 
 
 class ParamError(Exception):
@@ -162,6 +163,13 @@ def set_value(link: Link, name: str, value: float, param_type: int | None = None
             continue
         got = _from_message(m)
         if not same_value(got.value, value, param_type):
+            # An older PARAM_VALUE of this name still in flight (another set's echo, a
+            # broadcast, a retry's answer) looks like a refusal; the real echo follows it.
+            later = link.recv("PARAM_VALUE", STALE_ECHO_S,
+                              lambda m: m.param_id == name and m.get_srcComponent() == comp
+                              and same_value(_from_message(m).value, value, param_type))
+            if later is not None:
+                return _from_message(later)
             link.recv("STATUSTEXT", 0.05)      # its reason usually follows in the same burst
             raise ParamError(f"{name}: vehicle kept {got.text} instead of "
                              f"{value:g}{_recent_texts(link, seen)}")

@@ -14,16 +14,21 @@ EXIT_BAD_INPUT = 2   # bad command line or file (argparse uses 2 as well)
 
 
 def add_link_arguments(parser: argparse.ArgumentParser) -> None:
-    use_signing_key(None)   # a tool's main() run twice in one process starts unsigned again
     parser.add_argument("--connect", required=True, metavar="URL",
                         help="vehicle link: udpout:HOST:PORT (send first, e.g. "
                              "udpout:127.0.0.1:18570 for quadsitl/PX4 SITL instance 0), "
                              "udpin:HOST:PORT (bind and wait), udp://[HOST]:PORT, tcp:HOST:PORT")
+    add_signing_argument(parser)
+    parser.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
+                        help="how long to wait for the vehicle's HEARTBEAT (default 10 s)")
+
+
+def add_signing_argument(parser: argparse.ArgumentParser) -> None:
+    """``--signing-key``, for tools whose ``--connect`` is their own (optional) option."""
+    use_signing_key(None)   # a tool's main() run twice in one process starts unsigned again
     parser.add_argument("--signing-key", action=_SigningKey, default=None, metavar="KEY",
                         help="sign what we send (MAVLink 2 signing): 64 hex digits, or a "
                              "passphrase whose SHA-256 is the key (MAVProxy's convention)")
-    parser.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S",
-                        help="how long to wait for the vehicle's HEARTBEAT (default 10 s)")
 
 
 class _SigningKey(argparse.Action):

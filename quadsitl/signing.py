@@ -24,7 +24,7 @@ import os
 import struct
 from dataclasses import dataclass
 
-from quadsitl.atomic_file import write_atomic
+from quadsitl.atomic_file import remove_leftovers, write_atomic
 from quadsitl.paramspec import param
 
 IFLAG_SIGNED = 0x01
@@ -72,6 +72,7 @@ class KeyStore:
 
     def load(self) -> tuple[bytes | None, int]:
         """(key or None when none is stored or it is all zeros, timestamp)."""
+        remove_leftovers(self.path)
         try:
             with open(self.path, "rb") as f:
                 data = f.read(KEY_LEN + 9)

@@ -11,7 +11,7 @@ import json
 import math
 from dataclasses import fields
 
-from quadsitl.atomic_file import write_atomic
+from quadsitl.atomic_file import remove_leftovers, write_atomic
 from quadsitl.mission_item import MissionItem
 
 FORMAT = "quadsitl-mission-list"
@@ -104,7 +104,9 @@ def _reject_constant(name: str):
 
 
 def read_json(path: str):
-    """The parsed file, None if it does not exist; PersistenceError if it is not JSON."""
+    """The parsed file, None if it does not exist; PersistenceError if it is not JSON. The
+    temporaries of writes killed half-way are removed first."""
+    remove_leftovers(path)
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()

@@ -15,7 +15,7 @@ from gcs_scripts.link import connect
 from gcs_scripts.readiness import checks, flight
 from gcs_scripts.readiness.profile import ProfileError, load_profile
 from gcs_scripts.readiness.result import compare, summary, to_json, to_junit, to_table
-from gcs_scripts.tool import EXIT_BAD_INPUT, EXIT_FAILED, run
+from gcs_scripts.tool import EXIT_BAD_INPUT, EXIT_FAILED, add_signing_argument, run
 
 PROG = "python -m gcs_scripts.readiness"
 LISTENING = (checks.check_heartbeat, checks.check_mavlink2_signing, checks.check_telemetry_rates,
@@ -34,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="FILE", help="with --compare: write the table here too")
     p.add_argument("--connect", metavar="URL",
                    help="vehicle link, e.g. udpout:127.0.0.1:18570 (quadsitl/PX4 SITL)")
+    add_signing_argument(p)
     p.add_argument("--heartbeat-timeout", type=float, default=10.0, metavar="S")
     p.add_argument("--profile", metavar="FILE", help="readiness profile (TOML)")
     p.add_argument("--junit", metavar="OUT.xml", help="write JUnit XML")

@@ -231,6 +231,16 @@ def test_vehicle_signing_end_to_end(spawn, tmp_path):
                                  capture_output=True, text=True, timeout=60)
         assert refused.returncode != 0
         assert cruise(v) == pytest.approx(6.0)
+        # The tools with an optional --connect take the key too.
+        live = subprocess.run([sys.executable, "-m", "gcs_scripts.analyze", "--connect",
+                               f"udpout:127.0.0.1:{18570 + v.instance}", "--signing-key",
+                               KEY.hex(), "--duration", "1", "--out", str(tmp_path / "live")],
+                              cwd=REPO, capture_output=True, text=True, timeout=60)
+        assert live.returncode == 0, live.stderr
+        bad = subprocess.run([sys.executable, "-m", "gcs_scripts.readiness", "--connect",
+                              "udpout:127.0.0.1:9", "--signing-key", " "], cwd=REPO,
+                             capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 2 and "empty signing key" in bad.stderr
     finally:
         v.close()
     assert ap.stop()[0] == 0
