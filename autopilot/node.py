@@ -33,7 +33,8 @@ from autopilot.offboard import OffboardParams, elapsed_on_link_s
 from autopilot.pilot_inputs import EXTERNAL_MODES, PilotInputs, climbing
 from autopilot.mission import MissionProtocol, MissionStore, MissionStoreError
 from autopilot.mission_executor import MissionExecutor
-from autopilot.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ, MSG_IDS, SIM_RATES_HZ, Stream
+from autopilot.streams import (API_RATES_HZ, BUILDERS, GCS_RATES_HZ, MSG_IDS, SIM_RATES_HZ, Stream,
+                               TelemetryParams)
 from autopilot.calibration import GyroCalParams
 from autopilot.commander import NO_POSITION_MODES, Commander, HealthReport, Outcome, Result
 from autopilot.control.cascade import (AttitudeOverride, CascadedPid, TrajectorySetpoint,
@@ -115,7 +116,7 @@ class AutopilotNode:
             "cascade": type(c.params), "cal": GyroCalParams,
             "ctrl": ControllerSelectParams, "composite": CompositeParams, "dmc": DmcParams,
             "nmpc": NmpcParams, "offboard": OffboardParams, "manual": ManualControlParams,
-            "failsafe": FailsafeParams, "signing": SigningParams,
+            "failsafe": FailsafeParams, "signing": SigningParams, "tlm": TelemetryParams,
         })
         # Controllers may derive defaults from the airframe (hover thrust): start from theirs.
         self.store.pos = c.position.params
@@ -157,7 +158,8 @@ class AutopilotNode:
         self.signing = self._open_signing(cfg.storage_dir)
         self._signing_saved_at = time.monotonic()
         self.rx_report = RxReport()
-        self.streams = [Stream(self.gcs, GCS_RATES_HZ), Stream(self.api, API_RATES_HZ)]
+        self.streams = [Stream(self.gcs, GCS_RATES_HZ),
+                        Stream(self.api, API_RATES_HZ, self.store.tlm.api_wall_cap)]
         if self.sim is not None:
             self.streams.append(Stream(self.sim, SIM_RATES_HZ))
         self.commands = CommandHandler(self)
@@ -244,6 +246,8 @@ class AutopilotNode:
             self.failsafe.params = s.failsafe
         if hasattr(self, "signing"):
             self.signing.mode = s.signing.mode
+        if hasattr(self, "streams"):
+            self.streams[1].wall_cap = s.tlm.api_wall_cap
         self.cascade.position.params = s.pos
         self.cascade.attitude.params = s.att
         self.cascade.rate.params = s.rate

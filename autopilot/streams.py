@@ -1,12 +1,35 @@
 """Periodic telemetry per link, scheduled in simulated time, changeable by SET_MESSAGE_INTERVAL.
 
 Default sets follow PX4's MAVLink modes: "normal" on the GCS link, "onboard" on the API link.
+
+Rates are in simulated time, as PX4's are on its lockstep clock, so per wall second a link
+carries its rates times the speed factor. On the API link that was the largest cost of the
+lockstep at full speed (≈ 333 messages per simulated second, sent whether anyone listens or
+not: measured 40 µs of a 250 µs tick, 16.5× real time). So a stream may be capped in wall time
+(``wall_cap``, QS_TLM_API_WCAP for the API link): a default-rate message goes out at most
+``wall_cap`` × its rate per wall second — never binding at --speed 1, a quarter of its
+simulated-time rate at 16× with the default cap 4. HEARTBEAT (1 Hz, it carries mode and
+arming) and a rate asked for with SET_MESSAGE_INTERVAL are never capped: whoever asked wants that many samples per simulated second (the tuning
+flights take ATTITUDE at every IMU sample). The GCS link is not capped (its default set is
+57 messages per simulated second). The wall clock is read only for this, as a link timer.
 """
 from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot import telemetry
+from quadsitl.paramspec import param
+
+
+@dataclass(frozen=True)
+class TelemetryParams:
+    api_wall_cap: float = param("QS_TLM_API_WCAP", 4.0, 0.0, 1000.0, "",
+                                "API link default streams: at most this × their rate per wall "
+                                "second at high speed factors (0 = no cap)")
 
 BUILDERS = {
     "HEARTBEAT": telemetry.heartbeat, "SYS_STATUS": telemetry.sys_status,
@@ -43,22 +66,33 @@ MAX_RATE_HZ = 250.0  # one per sensor tick
 
 
 class Stream:
-    def __init__(self, link, rates_hz: dict[str, float]):
+    def __init__(self, link, rates_hz: dict[str, float], wall_cap: float = 0.0,
+                 clock=time.monotonic):
         self.link = link
         self.default_interval_us = {n: int(round(1e6 / hz)) for n, hz in rates_hz.items()}
         self.interval_us = dict(self.default_interval_us)
         self.due_us = dict.fromkeys(self.interval_us, 0)
         self._next_us = 0   # the earliest due time: one comparison per tick when none is due
+        self.wall_cap = wall_cap
+        self._clock = clock
+        self.requested: set[str] = set()      # rates set by SET_MESSAGE_INTERVAL: not capped
+        self._sent_wall: dict[str, float] = {}
 
     def any_due(self, now_us: int) -> bool:
         return now_us >= self._next_us
 
     def emit(self, snapshot: telemetry.Snapshot) -> None:
         now = snapshot.time_us
+        cap = self.wall_cap
+        wall = self._clock() if cap > 0.0 else 0.0
         for name, due in self.due_us.items():
             if now >= due:
                 interval = self.interval_us[name]
                 self.due_us[name] = due + interval if due + interval > now else now + interval
+                if cap > 0.0 and name not in self.requested and name != "HEARTBEAT":
+                    if wall - self._sent_wall.get(name, -math.inf) < interval * 1e-6 / cap:
+                        continue
+                    self._sent_wall[name] = wall
                 msg = BUILDERS[name](snapshot)
                 if msg is not None:
                     self.link.queue(msg)
@@ -69,6 +103,7 @@ class Stream:
         name = NAMES_BY_ID.get(int(msg_id))
         if name is None:
             return mavlink2.MAV_RESULT_UNSUPPORTED
+        self.requested.discard(name)
         if interval_us == -1:
             self.interval_us.pop(name, None)
             self.due_us.pop(name, None)
@@ -85,6 +120,7 @@ class Stream:
             self.interval_us[name] = max(int(interval_us), int(1e6 / MAX_RATE_HZ))
             self.due_us[name] = 0
             self._next_us = 0
+            self.requested.add(name)
         else:
             return mavlink2.MAV_RESULT_DENIED
         return mavlink2.MAV_RESULT_ACCEPTED
