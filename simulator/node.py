@@ -351,13 +351,15 @@ class SimulatorNode:
             mavlink2.MAV_TYPE_GENERIC, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0,
             mavlink2.MAV_STATE_STANDBY, 3)
         hil_sock, ctl_sock = self.hil.sock, self.control.link.sock
-        self.control.publish(self.t_us // 1000, self.status_values())   # PAUSED 1
         next_beat = 0.0
         while not self.stop_requested and self._pause_due():
             now = time.monotonic()   # link timer
             if now >= next_beat:
                 next_beat = now + 1.0
                 self.hil.send(beat)
+                # the status (PAUSED 1) once a wall second too: a station that first speaks
+                # after the pause began must still hear it
+                self.control.publish(self.t_us // 1000, self.status_values())
             ready, _, _ = select.select([hil_sock, ctl_sock], [], [], 0.05)
             if ctl_sock in ready:
                 self.control.poll()
