@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
 from fuzz import strategies as fs
+from quadsitl.lockstep import step_pair
 from quadsitl.mavlink_udp import MavlinkUdp
 from quadsitl.ports import instance_ports, port_free
 from quadsitl.signing import Signing
@@ -94,8 +95,9 @@ def _free_instance() -> int:
 
 class VehicleTarget:
     """A simulator and an autopilot stepped in this process over their real loopback links
-    (as tests/cosim.py), hovering at 3 m; each example is one message from a ground station,
-    decoded by the GCS link, dispatched as the main loop does, then a few control ticks."""
+    (quadsitl.lockstep, as tests/cosim.py), hovering at 3 m; each example is one message from
+    a ground station, decoded by the GCS link, dispatched as the main loop does, then a few
+    control ticks."""
 
     def __init__(self):
         from autopilot.node import ApConfig, AutopilotNode
@@ -118,11 +120,7 @@ class VehicleTarget:
         self._packer = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
 
     def tick(self) -> None:
-        self.sim._send_sensors()
-        self.ap._handle_sim(self.ap.sim.receive())
-        if not self.sim._handle(self.sim.hil.receive()):
-            raise AssertionError("the autopilot did not answer the sensor message")
-        self.sim._advance()
+        step_pair(self.sim, self.ap)
 
     def _take_off(self) -> None:
         ap = self.ap

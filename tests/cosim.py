@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from autopilot.node import ApConfig, AutopilotNode
+from quadsitl.lockstep import step_pair
 from quadsitl.rotation import quat_conjugate, quat_multiply, rotvec_from_quat
 from simulator.node import SimConfig, SimulatorNode
 from tests.conftest import free_instance
@@ -27,11 +28,7 @@ class LockstepPair:
 
     def tick(self) -> None:
         """One 4 ms step: sensors out, the autopilot's answer, physics."""
-        self.sim._send_sensors()
-        self.ap._handle_sim(self.ap.sim.receive())
-        if not self.sim._handle(self.sim.hil.receive()):
-            raise AssertionError("the autopilot did not answer the sensor message")
-        self.sim._advance()
+        step_pair(self.sim, self.ap)
 
     def run(self, seconds: float, each=None) -> None:
         for _ in range(int(round(seconds * 250))):
