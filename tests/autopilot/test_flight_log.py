@@ -106,8 +106,10 @@ def test_the_log_downloads_over_mavlink_byte_for_byte(logging_vehicle, tmp_path)
     take_off(v, 2.0)
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED
     v.wait(lambda: not v.armed, 30, "disarm")
-    v.fly_for(1.0)
     [path] = glob.glob(str(tmp_path / "*.mcap"))
+    # Disarming closes the file, but its writer thread adds the summary and index in wall
+    # time: a download started before that gets the file as it was (a shorter, open log).
+    v.wait(lambda: closed_log(path), 20, "the log file closed")
     link = connect(f"udpout:127.0.0.1:{18570 + v.instance}", timeout_s=10)
     try:
         logs = log_download.list_logs(link)
