@@ -12,6 +12,7 @@ import time
 from autopilot.control import CONTROLLER_NAMES
 from quadsitl.airframe import available_airframes
 from quadsitl.cliargs import parse_triple
+from quadsitl.cores import fleet_cores
 
 
 def _triple(text: str) -> str:
@@ -140,17 +141,6 @@ def vehicle_log_dir(args, i: int) -> str | None:
     if getattr(args, "count", 1) > 1:
         return os.path.join(args.log_dir, f"instance-{i}")
     return args.log_dir
-
-
-def fleet_cores(count: int) -> list[int | None]:
-    """The core each of ``count`` vehicles runs on (None: free). A lockstep pair busy-polls
-    for its partner when it has a core to spare; with more processes than cores that spinning
-    takes the time the partners need (measured: 2 vehicles unpinned 5.9× aggregate, each pair
-    on its own core 19.5×), so then each pair shares one core, where neither spins."""
-    cpus = sorted(os.sched_getaffinity(0))
-    if count <= 1 or 2 * count <= len(cpus):
-        return [None] * count
-    return [cpus[k % len(cpus)] for k in range(count)]
 
 
 def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extra=(),
