@@ -67,7 +67,7 @@ class MavlinkUdp:
     """
 
     PEER_TIMEOUT_S = 10.0
-    COALESCE_S = 0.002        # periodic telemetry waits at most this long (wall) for company
+    COALESCE_S = 0.008        # periodic telemetry waits at most this long (wall) for company
     COALESCE_BYTES = 1200     # … or until a datagram's worth is pending
 
     def __init__(self, kind: str, host: str, port: int, system_id: int, component_id: int,
@@ -153,8 +153,10 @@ class MavlinkUdp:
     def flush_coalesced(self) -> None:
         """Flush periodic telemetry once it has waited COALESCE_S of wall time or filled a
         datagram: many times faster than real time, several ticks then share one datagram
-        instead of each paying for a send; at real time (4 ms a tick) nothing waits. A link
-        timer on wall time, like the peer timeout; replies to requests use ``flush``."""
+        instead of each paying for a send (a send that wakes a sleeping station costs tens of
+        µs on a VM: 2 ms → 8 ms took the PID mission from ≈ 21× to ≈ 22× real time). At real
+        time a message waits at most two ticks, nothing next to a radio link's latency. A
+        link timer on wall time, like the peer timeout; replies to requests use ``flush``."""
         if self._pending and (len(self._pending) >= self.COALESCE_BYTES
                               or time.monotonic() - self._pending_since >= self.COALESCE_S):
             self.flush()
