@@ -170,6 +170,7 @@ class AutopilotNode:
         self._last_gnss = None      # GnssFix
         self._gps_raw_of, self._gps_raw_t = None, None   # its GPS_RAW_INT form
         self._last_baro = None      # BaroReading
+        self._last_mag = None       # MagSample (the compass runs slower than the IMU)
         self.stop_requested = False
         self._spin_s = cfg.spin_s if len(os.sched_getaffinity(0)) > 1 else 0.0
 
@@ -372,6 +373,7 @@ class AutopilotNode:
         mag = frame.mag()
         if mag is not None:
             self._last_mag_us = t_us
+            self._last_mag = mag
             self.ekf.fuse_mag(mag)
         baro = frame.baro()
         if baro is not None:
@@ -776,7 +778,7 @@ class AutopilotNode:
         imu = self._last_imu
         imu_t = None
         if imu is not None:
-            mag, baro = imu.mag(), self._last_baro
+            mag, baro = self._last_mag, self._last_baro
             imu_t = (imu.accel_frd_mps2, self._gyro_frd_radps,
                      tuple(mag.field_frd_gauss.tolist()) if mag is not None else (0.0,) * 3,
                      baro.pressure_pa * 0.01 if baro is not None else 0.0,

@@ -138,6 +138,11 @@ class SimulatorNode:
         self._next_battery_us = 0
         self._next_status_us = 0
         self._next_truth_us = 0
+        self._next_mag_us = 0
+        self._next_baro_us = 0
+        self._last_baro_us: int | None = None
+        self._last_mag = [0.0, 0.0, 0.0]
+        self._last_baro = (0.0, 0.0, 0.0)          # (pressure Pa, pressure altitude m, °C)
         self._start_pos = self.stepper.x[IX_POS].copy()
         self._hil_state_interval_us = (int(round(1e6 / cfg.hil_state_rate_hz))
                                        if cfg.hil_state_rate_hz > 0 else -1)
@@ -166,15 +171,29 @@ class SimulatorNode:
         q = x[IX_QUAT]
         dcm = dcm_from_quat(q)
         accel, gyro = self.imu.sample(self.stepper.specific_force_frd, x[IX_RATE], self.dt_s)
-        fields = FIELDS_IMU | FIELDS_BARO
-        mag = self.mag.sample(dcm)
-        if mag is None:
-            mag = [0.0, 0.0, 0.0]
-        else:
-            fields |= FIELDS_MAG
-        alt_amsl = self.cfg.home[2] - float(x[2])
-        pressure_pa, pressure_alt_m, temp_c = self.baro.sample(alt_amsl, self.dt_s)
-        sensor = (self.t_us, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
+        # Compass and barometer at their own rates, as real ones (and PX4's Gazebo models):
+        # between their samples HIL_SENSOR repeats the last values with their bits clear.
+        fields = FIELDS_IMU
+        t_us = self.t_us
+        if t_us >= self._next_mag_us:
+            self._next_mag_us = _next_due(self._next_mag_us,
+                                          int(round(1e6 / self.store.mag.rate_hz)), t_us)
+            mag = self.mag.sample(dcm)
+            if mag is not None:
+                self._last_mag = mag
+                fields |= FIELDS_MAG
+        if t_us >= self._next_baro_us:
+            self._next_baro_us = _next_due(self._next_baro_us,
+                                           int(round(1e6 / self.store.baro.rate_hz)), t_us)
+            since_s = (self.dt_s if self._last_baro_us is None
+                       else (t_us - self._last_baro_us) * 1e-6)
+            self._last_baro_us = t_us
+            alt_amsl = self.cfg.home[2] - float(x[2])
+            self._last_baro = self.baro.sample(alt_amsl, since_s)
+            fields |= FIELDS_BARO
+        mag = self._last_mag
+        pressure_pa, pressure_alt_m, temp_c = self._last_baro
+        sensor = (t_us, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
                   mag[0], mag[1], mag[2], pressure_pa * 0.01, 0.0, pressure_alt_m, temp_c,
                   fields, 0)
         self._last_sensor = sensor

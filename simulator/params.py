@@ -39,6 +39,8 @@ class MagParams:
                               "hard-iron offset left after calibration, bound per axis (uniform)")
     fail: int = param("SIM_MAG_FAIL", 0, 0, 2, "", "0 ok, 1 no data, 2 stuck at last value",
                       is_int=True)
+    rate_hz: float = param("SIM_MAG_RATE", 100.0, 1.0, 1000.0, "Hz",
+                           "magnetometer output rate (PX4's Gazebo models: 100 Hz)")
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,8 @@ class BaroParams:
                              "fault: altitude drift rate added from now on")
     bias_rw: float = param("SIM_BARO_RW", 0.005, 0.0, 1.0, "m/√s",
                            "barometric altitude random walk density (weather, temperature)")
+    rate_hz: float = param("SIM_BARO_RATE", 50.0, 1.0, 1000.0, "Hz",
+                           "barometer output rate (PX4's Gazebo models: 50 Hz)")
 
 
 @dataclass(frozen=True)
