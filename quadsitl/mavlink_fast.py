@@ -11,6 +11,7 @@ message ids) is left to pymavlink by the caller.
 """
 from __future__ import annotations
 
+import hashlib
 import struct
 
 from fastcrc.crc16 import mcrf4xx
@@ -72,8 +73,10 @@ class FastCodec:
                                    "msg_id": cls.id, "fieldnames": tuple(names)})
 
     # ---- encoding ----------------------------------------------------------------------
-    def frame(self, seq: int, sysid: int, compid: int, *values) -> bytes:
-        """One MAVLink 2 frame; ``values`` in the pymavlink constructor's order."""
+    def frame(self, seq: int, sysid: int, compid: int, *values, signing=None) -> bytes:
+        """One MAVLink 2 frame; ``values`` in the pymavlink constructor's order. ``signing``:
+        pymavlink's MAVLinkSigning of the link; when it signs outgoing frames, so does this
+        (and advances its timestamp, as pymavlink does)."""
         if self._flat:
             flat = [values[i] for i in self._to_wire]
         else:
@@ -85,10 +88,21 @@ class FastCodec:
                     flat.append(values[i])
         payload = self.struct.pack(*flat).rstrip(b"\0") or b"\0"  # MAVLink 2 truncation
         mid = self.msg_id
-        head = _header.pack(STX_V2, len(payload), 0, 0, seq, sysid, compid, mid & 0xFFFF, mid >> 16)
+        signed = signing is not None and signing.sign_outgoing
+        head = _header.pack(STX_V2, len(payload), mavlink2.MAVLINK_IFLAG_SIGNED if signed else 0,
+                            0, seq, sysid, compid, mid & 0xFFFF, mid >> 16)
         body = head[1:] + payload
         crc = mcrf4xx(self.crc_extra_byte, mcrf4xx(body))
-        return head[:1] + body + crc.to_bytes(2, "little")
+        frame = head[:1] + body + crc.to_bytes(2, "little")
+        if not signed:
+            return frame
+        # The MAVLink 2 signature: link id, 48-bit timestamp, then the first 6 bytes of
+        # SHA-256(key + frame + link id + timestamp).
+        stamp = signing.timestamp
+        signing.timestamp += 1
+        tail = bytes([signing.link_id]) + stamp.to_bytes(6, "little")
+        digest = hashlib.sha256(signing.secret_key + frame + tail).digest()[:6]
+        return frame + tail + digest
 
     # ---- decoding ----------------------------------------------------------------------
     def decode(self, payload: bytes, seq: int, sysid: int, compid: int) -> FastMessage:
@@ -161,7 +175,8 @@ class EncodedMessage:
         return self.codec.message_class.msg_type
 
     def pack(self, mav) -> bytes:
-        frame = self.codec.frame(mav.seq, mav.srcSystem, mav.srcComponent, *self.values)
+        frame = self.codec.frame(mav.seq, mav.srcSystem, mav.srcComponent, *self.values,
+                                 signing=mav.signing)
         mav.seq = (mav.seq + 1) % 256
         return frame
 

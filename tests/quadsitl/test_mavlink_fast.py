@@ -137,3 +137,42 @@ def test_a_definition_encodes_as_pymavlink_does():
     values = (1234, 0.1, -0.2, 0.3, 0.01, 0.02, -0.03)
     ours = fast.FastCodec(d).frame(3, 1, 1, *values)
     assert ours == pymavlink_frame(mavlink2.MAVLink_attitude_message(*values), seq=3)
+
+
+def _signing_mav(timestamp: int = 5_000_000):
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.signing.secret_key = bytes(range(32))
+    mav.signing.link_id = 3
+    mav.signing.timestamp = timestamp
+    mav.signing.sign_outgoing = True
+    mav.seq = 9
+    return mav
+
+
+def test_a_message_sent_on_a_signing_link_is_signed_exactly_as_pymavlink_signs_it():
+    # PROTOCOL_VERSION (a definition pymavlink no longer has) goes out through this path on a
+    # link that may be signing: its frame must carry the same signature pymavlink would give.
+    d = fast.MessageDefinition("ATTITUDE", 30, [
+        ("uint32_t", "time_boot_ms", 0), ("float", "roll", 0), ("float", "pitch", 0),
+        ("float", "yaw", 0), ("float", "rollspeed", 0), ("float", "pitchspeed", 0),
+        ("float", "yawspeed", 0)])
+    values = (1234, 0.1, -0.2, 0.3, 0.01, 0.02, -0.03)
+    theirs_mav, ours_mav = _signing_mav(), _signing_mav()
+    theirs = bytes(mavlink2.MAVLink_attitude_message(*values).pack(theirs_mav))
+    ours = fast.EncodedMessage(fast.FastCodec(d), *values).pack(ours_mav)
+    assert ours[2] & mavlink2.MAVLINK_IFLAG_SIGNED and len(ours) == len(theirs)
+    assert ours == theirs
+    assert ours_mav.signing.timestamp == theirs_mav.signing.timestamp == 5_000_001
+    # …and a receiver holding the key accepts it.
+    rx = mavlink2.MAVLink(None)
+    rx.signing.secret_key = bytes(range(32))
+    rx.signing.allow_unsigned_callback = lambda mav, msg_id: False
+    [m] = rx.parse_buffer(ours)
+    assert m.get_type() == "ATTITUDE" and m.get_signed()
+
+
+def test_a_frame_on_a_link_that_does_not_sign_stays_unsigned():
+    mav = _signing_mav()
+    mav.signing.sign_outgoing = False
+    frame = fast.EncodedMessage(fast.PROTOCOL_VERSION, 200, 100, 200, [0] * 8, [0] * 8).pack(mav)
+    assert frame[2] == 0 and fast.split_frames(frame) == [(0, len(frame), 300)]
