@@ -11,6 +11,13 @@ from quadsitl import mavlink_fast as fast
 SENSOR = (123_456_789, 0.1, -0.2, -9.81, 0.01, -0.02, 0.03, 0.21, 0.01, 0.42, 1013.25, 0.0,
           488.0, 15.0, 0x1FFF, 0)
 
+# ATTITUDE as a hand-written definition, to compare with pymavlink's generated class.
+ATTITUDE_DEF = fast.MessageDefinition("ATTITUDE", 30, [
+    ("uint32_t", "time_boot_ms", 0), ("float", "roll", 0), ("float", "pitch", 0),
+    ("float", "yaw", 0), ("float", "rollspeed", 0), ("float", "pitchspeed", 0),
+    ("float", "yawspeed", 0)])
+ATTITUDE_VALUES = (1234, 0.1, -0.2, 0.3, 0.01, 0.02, -0.03)
+
 
 def pymavlink_frame(msg, seq=7, sysid=1, compid=1) -> bytes:
     mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
@@ -130,11 +137,7 @@ def test_protocol_version_definition_has_the_published_seed_and_layout():
 
 
 def test_a_definition_encodes_as_pymavlink_does():
-    d = fast.MessageDefinition("ATTITUDE", 30, [
-        ("uint32_t", "time_boot_ms", 0), ("float", "roll", 0), ("float", "pitch", 0),
-        ("float", "yaw", 0), ("float", "rollspeed", 0), ("float", "pitchspeed", 0),
-        ("float", "yawspeed", 0)])
-    values = (1234, 0.1, -0.2, 0.3, 0.01, 0.02, -0.03)
+    d, values = ATTITUDE_DEF, ATTITUDE_VALUES
     ours = fast.FastCodec(d).frame(3, 1, 1, *values)
     assert ours == pymavlink_frame(mavlink2.MAVLink_attitude_message(*values), seq=3)
 
@@ -152,11 +155,7 @@ def _signing_mav(timestamp: int = 5_000_000):
 def test_a_message_sent_on_a_signing_link_is_signed_exactly_as_pymavlink_signs_it():
     # PROTOCOL_VERSION (a definition pymavlink no longer has) goes out through this path on a
     # link that may be signing: its frame must carry the same signature pymavlink would give.
-    d = fast.MessageDefinition("ATTITUDE", 30, [
-        ("uint32_t", "time_boot_ms", 0), ("float", "roll", 0), ("float", "pitch", 0),
-        ("float", "yaw", 0), ("float", "rollspeed", 0), ("float", "pitchspeed", 0),
-        ("float", "yawspeed", 0)])
-    values = (1234, 0.1, -0.2, 0.3, 0.01, 0.02, -0.03)
+    d, values = ATTITUDE_DEF, ATTITUDE_VALUES
     theirs_mav, ours_mav = _signing_mav(), _signing_mav()
     theirs = bytes(mavlink2.MAVLink_attitude_message(*values).pack(theirs_mav))
     ours = fast.EncodedMessage(fast.FastCodec(d), *values).pack(ours_mav)
