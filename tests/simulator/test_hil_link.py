@@ -48,8 +48,10 @@ class FakeAutopilot:
         """Answer every sensor for ``seconds`` of simulated time; returns the sensor times."""
         times = []
         start = None
+        self.sensors = []
         while True:
             s = self.next_sensor()
+            self.sensors.append(s)
             times.append(s.time_usec)
             start = s.time_usec if start is None else start
             self.answer(s, throttle, armed)
@@ -109,6 +111,15 @@ def test_sensors_arrive_at_250_hz_of_simulated_time_with_complete_fields(sim):
     times = ap.fly(2.0, 0.0, armed=False)
     diffs = {b - a for a, b in zip(times, times[1:])}
     assert diffs == {4000}
+    # IMU in every sample; the compass at 100 Hz and the barometer at 50 Hz (SIM_MAG_RATE,
+    # SIM_BARO_RATE), their fields repeated with the bits clear in between.
+    second = [m for m in ap.sensors if times[0] < m.time_usec <= times[0] + 1_000_000]
+    assert len(second) == 250 and all(m.fields_updated & 0x3F == 0x3F for m in second)
+    assert sum(1 for m in second if m.fields_updated & 0x1C0 == 0x1C0) == 100
+    assert sum(1 for m in second if m.fields_updated & 0x1A00 == 0x1A00) == 50
+    assert {m.fields_updated for m in second} <= {0x3F, 0x3F | 0x1C0, 0x3F | 0x1A00, 0x1BFF}
+    quiet = next(m for m in second if m.fields_updated == 0x3F)
+    assert quiet.abs_pressure > 900.0 and abs(quiet.zmag) > 0.1   # the last values, not zeros
     s = ap.last["HIL_SENSOR"]
     assert s.fields_updated == 0x1BFF  # accel, gyro, mag, abs pressure, pressure alt, temp
     assert s.zacc == pytest.approx(-9.81, abs=0.2)
