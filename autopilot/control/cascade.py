@@ -48,9 +48,10 @@ class TrajectorySetpoint:
 
 @dataclass(frozen=True)
 class CascadeParams:
-    # 2 = 125 Hz at our 250 Hz IMU: PX4's position controller runs at the local-position rate
-    # of EKF2 (~100 Hz), its attitude and rate loops at the IMU rate.
-    pos_loop_div: int = param("QS_POS_LOOP_DIV", 2, 1, 25, "",
+    # 3 = 83 Hz at our 250 Hz IMU: PX4's position controller runs at the local-position rate
+    # of EKF2, one publication per filter step (EKF2_PREDICT_US = 10 ms of 4 ms samples is 3
+    # of them), its attitude and rate loops at the IMU rate.
+    pos_loop_div: int = param("QS_POS_LOOP_DIV", 3, 1, 25, "",
                               "run the position loop every n-th IMU sample", is_int=True)
 
 

@@ -253,12 +253,15 @@ class Ekf:
 
     def run_delayed(self) -> None:
         """Step the filter through every IMU sample that has reached the fusion horizon,
-        fusing the measurements due on the way (QS_EKF_IMU_DS samples per step)."""
+        fusing the measurements due on the way. Each step combines the whole number of
+        samples nearest EKF2_PREDICT_US, rounded half up as PX4's ImuDownSampler does (10 ms
+        of 4 ms samples: 3 per step)."""
         fifo = self._imu_fifo
         if not fifo or self._time_s is None:
             return
         newest_due = self._time_s - self._horizon_s + 1e-9
-        n = self._params.imu_downsample
+        dt_us = max(round(fifo[0][1] * 1e6), 1)
+        n = max((2 * self._params.predict_us + dt_us) // (2 * dt_us), 1)   # in integers: exact
         while len(fifo) >= n and fifo[n - 1][0] <= newest_due:
             if n == 1:
                 self._ekf_step(*fifo.popleft())

@@ -118,10 +118,10 @@ class EkfParams:
         "QS_EKF_CNV_VEL", 0.3, 0.01, 10.0, "m/s", "velocity converged when every axis 1σ < this")
     conv_pos_m: float = param(
         "QS_EKF_CNV_POS", 1.5, 0.01, 100.0, "m", "position converged when every axis 1σ < this")
-    imu_downsample: int = param(
-        "QS_EKF_IMU_DS", 2, 1, 4, "",
-        "IMU samples combined per delayed EKF step (PX4 runs its EKF at ~100 Hz); the output "
-        "predictor still integrates every sample", is_int=True)
+    predict_us: int = param(
+        "EKF2_PREDICT_US", 10000, 1000, 100000, "us",
+        "EKF prediction period: IMU samples are combined into steps of about this long, the "
+        "output predictor still integrates every sample", is_int=True)
 
     @property
     def gps_delay_s(self) -> float:

@@ -171,10 +171,10 @@ def test_fully_non_finite_inputs_give_finite_commands_every_time(airframe):
         st = c.update(state, TrajectorySetpoint(), NAN)
         assert all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in st.motor_cmd)
         assert not st.attitude.valid and not st.rate.valid
-        if st.pos_ran:  # every QS_POS_LOOP_DIV-th call
+        if st.pos_ran:  # the first call, then every QS_POS_LOOP_DIV-th
             position_runs += 1
             assert not st.position.valid
-    assert position_runs == 20 // c.params.pos_loop_div
+    assert position_runs == len(range(0, 20, c.params.pos_loop_div))
 
 
 def test_disarmed_gives_zeros_and_clears_integrators(airframe):
@@ -187,7 +187,12 @@ def test_disarmed_gives_zeros_and_clears_integrators(airframe):
     st = c.update(state, sp, DT, armed=False)
     assert st.motor_cmd == (0.0, 0.0, 0.0, 0.0)
     assert st.rate.rate_int_frd_radps2 == (0.0, 0.0, 0.0)
-    assert st.position.vel_int_ned_mps2 == (0.0, 0.0, 0.0)
+    # The position loop's own integrator at its next run (every QS_POS_LOOP_DIV samples).
+    for _ in range(c.params.pos_loop_div):
+        if st.pos_ran:
+            break
+        st = c.update(state, sp, DT, armed=False)
+    assert st.pos_ran and st.position.vel_int_ned_mps2 == (0.0, 0.0, 0.0)
 
 
 def test_landed_holds_every_integrator_at_zero(airframe):
@@ -243,7 +248,11 @@ def test_parameters_can_change_in_flight_without_reset(airframe):
     integ = c.status().position.vel_int_ned_mps2
     c.position.params = PositionControlParams.for_airframe(airframe, xy_p=0.5)
     st = c.update(state, sp, DT)
-    assert st.position.vel_sp_ned_mps[0] == pytest.approx(0.5)
+    for _ in range(c.params.pos_loop_div):    # the position loop's next run takes the gain
+        if st.pos_ran:
+            break
+        st = c.update(state, sp, DT)
+    assert st.pos_ran and st.position.vel_sp_ned_mps[0] == pytest.approx(0.5)
     assert st.position.vel_int_ned_mps2[0] > integ[0]
 
 

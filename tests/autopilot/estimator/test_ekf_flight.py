@@ -276,10 +276,12 @@ def test_a_long_gps_delay_is_handled_by_a_longer_horizon(flight_tools):
 
 
 def test_without_sensor_delays_the_ekf_runs_at_the_newest_sample(flight_tools):
-    """Zero delays: no horizon, measurements fused as they arrive, output = EKF state."""
+    """Zero delays and one IMU sample per filter step: no horizon, measurements fused as they
+    arrive, output = EKF state (with PX4's 10 ms steps the filter would end up to two samples
+    short of the newest)."""
     tools = flight_tools
     fl = tools.make_flight(20.0, seed=1, circle_radius_m=10.0, gps_delay_s=0.0)
-    ekf = new_ekf(tools, gps_delay_ms=0.0)
+    ekf = new_ekf(tools, gps_delay_ms=0.0, predict_us=round(tools.IMU_DT_S * 1e6))
     trace = tools.run_flight(ekf, fl)
     t_ekf, q_ekf, lin = ekf.ekf_state()
     out = ekf.output()

@@ -76,6 +76,26 @@ def test_ekf_prediction_without_aiding_equals_the_closed_form_solution():
     assert quat_angle(q_ekf, quat_multiply(q0, quat_from_rotvec(rate * t_ekf))) < 1e-10
 
 
+@pytest.mark.parametrize("predict_us, per_step", [(10000, 3), (8000, 2), (4000, 1),
+                                                   (6000, 2), (100000, 25)])
+def test_filter_steps_combine_the_sample_count_nearest_ekf2_predict_us(predict_us, per_step):
+    """PX4's ImuDownSampler: round(EKF2_PREDICT_US / IMU period), halves up, so 10 ms of 4 ms
+    samples are 3 (12 ms steps, ≈ 83 Hz). Zero delays: the filter time is the newest sample
+    of the last complete step."""
+    dt_s = 0.004
+    ekf = Ekf(EkfParams(gps_delay_ms=0.0, baro_delay_ms=0.0, mag_delay_ms=0.0,
+                        predict_us=predict_us))
+    ekf.reset(q_wxyz=np.array([1.0, 0.0, 0.0, 0.0]))
+    times = []
+    for k in range(1, 5 * per_step):      # one sample short of a fifth step
+        ekf.update_imu(ImuSample(k * dt_s, np.array([0.0, 0.0, -GRAVITY_MPS2]), np.zeros(3)),
+                       dt_s)
+        times.append(ekf.ekf_state()[0])
+    # (Before its first step the filter stands at the first sample's start, 0.)
+    steps = sorted({round(t / dt_s) for t in times if t is not None} - {0})
+    assert steps == [per_step * i for i in range(1, 5)]
+
+
 # ---------------------------------------------------------------- covariance algebra
 
 def _noiseless_covariance() -> ErrorCovariance:
