@@ -43,7 +43,7 @@ def _paths(laps: float):
             "figure-eight": figure_eight_path(laps, ALT_M)}
 
 
-def _script(laps, which_paths, kicks, step: bool, hold_s: float):
+def _script(laps, which_paths, kicks, step: bool, hold_s: float, recover_s: float):
     def script(f):
         f.go_to(HOLD, 0.0)
         for name, p in _paths(laps).items():
@@ -58,7 +58,7 @@ def _script(laps, which_paths, kicks, step: bool, hold_s: float):
         for k in kicks:
             f.go_to(HOLD, 0.0, tol_m=0.15, settle_s=2.0)
             f.attitude_kick(tuple(math.radians(a) for a in KICKS[k]), HOLD, 0.0,
-                            recover_s=hold_s, name="kick " + k)
+                            recover_s=recover_s, name="kick " + k)
     return script
 
 
@@ -70,8 +70,12 @@ def _spec(name, ctrl, states, noise, quick, which=("circle", "figure-eight"),
           kicks=tuple(KICKS), step=True):
     laps = _laps(quick)
     hold_s = 4.0 if quick else 8.0
+    # A kick's recovery is recorded for 6 s even when quick: with sensor noise the PID levels
+    # in ≈ 3 s, and a 4 s record left no margin (it sometimes ended first: "not levelled").
+    recover_s = 6.0 if quick else 8.0
     params = {"QS_NMPC_STATES": states} if ctrl == 2 else {}
-    return FlightSpec(name, _script(laps, which, kicks, step, hold_s), controller=ctrl,
+    return FlightSpec(name, _script(laps, which, kicks, step, hold_s, recover_s),
+                      controller=ctrl,
                       params=params, sim_params={} if noise else dict(NOISE_OFF),
                       takeoff_alt_m=ALT_M)
 
