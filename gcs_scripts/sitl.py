@@ -57,7 +57,6 @@ class SitlConfig:
     wind_ned_mps: tuple | None = None
     log_dir: str | None = None                  # flight logs (MCAP) of the autopilot
     instance: int | None = None                 # None: a free one
-    core: int | None = None                     # both processes on this CPU only (None: any)
 
 
 class SitlVehicle:
@@ -95,12 +94,9 @@ class SitlVehicle:
 
     def start(self, timeout_s: float = 60.0) -> "SitlVehicle":
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        core = self.cfg.core
-        # Set before they start, so neither ever sees a spare core to busy-poll on.
-        pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
         for cmd in self.commands():   # the autopilot first: it binds, PX4 style
             self.procs.append(subprocess.Popen(cmd, stdout=self._out, stderr=subprocess.STDOUT,
-                                               env=env, preexec_fn=pin))
+                                               env=env))
         self.control = SimControl(self.instance)
         end = time.monotonic() + timeout_s
         try:

@@ -1,6 +1,7 @@
 """Running the experiments' SITL flights: one isolated vehicle per flight, a few at a time."""
 from __future__ import annotations
 
+import os
 import shutil
 import sys
 import tempfile
@@ -12,8 +13,8 @@ from dataclasses import dataclass, field
 from gcs_scripts.flights import FlightRecord, run_flight
 from gcs_scripts.link import LinkError
 from gcs_scripts.param_client import ParamError
+from gcs_scripts.campaign_run import CpuPin
 from gcs_scripts.sitl import SitlConfig, SitlError, free_instance
-from quadsitl.cores import fleet_cores
 
 # Instances for the experiments, away from those tests and other tools pick (0…, 30, 40…):
 # instance i's API port 14580+i is instance i−20's simulator control port 14600+(i−20), so
@@ -41,17 +42,15 @@ class FlightSpec:
     takeoff_alt_m: float | None = 5.0   # None: armed where it starts (the holding stand)
     seed: int = 1
 
-    def config(self, instance: int, core: int | None = None) -> SitlConfig:
+    def config(self, instance: int) -> SitlConfig:
         params = {**EXPERIMENT_PARAMS, **self.params}
         return SitlConfig(controller=self.controller, params=params,
-                          sim_params=dict(self.sim_params), seed=self.seed, instance=instance,
-                          core=core)
+                          sim_params=dict(self.sim_params), seed=self.seed, instance=instance)
 
 
 _lock = threading.Lock()
 _taken: set[int] = set()
-_cores: list[int | None] = []    # per job slot (quadsitl.cores); a slot is free when in _free
-_free: list[int] = []
+_pin = False    # more flights' processes than cores: each flight's pair on a CPU of its own
 _stopping = threading.Event()    # Ctrl-C: no retries, no new flights
 
 
@@ -62,18 +61,16 @@ def _fly_once(spec: FlightSpec, log, log_dir: str) -> FlightRecord:
     with _lock:
         inst = free_instance(FIRST_INSTANCE, taken=frozenset(_taken))
         _taken.add(inst)
-        slot = _free.pop(0)
     try:
         log(f"  flight {spec.name}: instance {inst} …")
-        rec = run_flight(spec.name, spec.script, spec.config(inst, _cores[slot]),
-                         spec.takeoff_alt_m, keep_log_dir=log_dir)
+        with CpuPin(_pin):     # the vehicle's processes inherit this thread's CPU
+            rec = run_flight(spec.name, spec.script, spec.config(inst), spec.takeoff_alt_m,
+                             keep_log_dir=log_dir)
         log(f"  flight {spec.name}: done in {rec.wall_s:.1f} s wall")
         return rec
     finally:
         with _lock:
             _taken.discard(inst)
-            _free.append(slot)
-            _free.sort()
 
 
 def _fly(spec: FlightSpec, log, log_dir: str) -> FlightRecord | str:
@@ -99,8 +96,8 @@ def fly_all(specs, jobs: int = 1, log=None) -> dict[str, FlightRecord | str]:
     jobs = max(1, jobs)
     # More processes than cores: each flight's pair on a core of its own, where neither spins
     # (2 jobs on 2 cores unpinned: each flight 2-3× slower, the whole run slower than 1 job).
-    _cores[:] = fleet_cores(jobs)
-    _free[:] = range(jobs)
+    global _pin
+    _pin = 2 * jobs > len(os.sched_getaffinity(0))
     pool = ThreadPoolExecutor(max_workers=jobs)
     try:
         futures = {s.name: pool.submit(_fly, s, log, log_dir) for s in specs}
