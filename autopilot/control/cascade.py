@@ -48,10 +48,11 @@ class TrajectorySetpoint:
 
 @dataclass(frozen=True)
 class CascadeParams:
-    # 3 = 83 Hz at our 250 Hz IMU: PX4's position controller runs at the local-position rate
-    # of EKF2, one publication per filter step (EKF2_PREDICT_US = 10 ms of 4 ms samples is 3
-    # of them), its attitude and rate loops at the IMU rate.
-    pos_loop_div: int = param("QS_POS_LOOP_DIV", 3, 1, 25, "",
+    # 2 = 125 Hz at our 250 Hz IMU: PX4's position controller runs at the local-position rate
+    # of EKF2 (~100 Hz), its attitude and rate loops at the IMU rate. (3, EKF2's 83 Hz here,
+    # left the z relay probe of gcs_scripts.tune classifying its limit cycle as growing in 1
+    # of 9 flights.)
+    pos_loop_div: int = param("QS_POS_LOOP_DIV", 2, 1, 25, "",
                               "run the position loop every n-th IMU sample", is_int=True)
 
 
