@@ -12,6 +12,7 @@ from autopilot.modes import FlightMode
 from gcs_scripts import mission_client
 from gcs_scripts.link import Link
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MISSION_TYPE_RALLY, MissionItem
+from simulator.params import ImuParams
 from tests.stack import MAV, Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -163,16 +164,25 @@ def test_uploaded_polygon_fence_holds_at_the_boundary(vehicle_factory):
 
 
 def test_gps_loss_lands_on_dead_reckoning(vehicle_factory):
+    """Unaided, the vehicle drifts as its IMU lets it: in hover a horizontal accelerometer bias
+    is indistinguishable from a tilt, so the EKF cannot learn it and the vehicle accelerates by
+    it from the GPS loss to touchdown (PX4's EKF2 the same). The bound is that drift for the
+    simulator's worst bias on both axes, plus 1 m for the hover's offset at the loss."""
     v = vehicle_factory(ap_args=AP_ARGS)
     airborne(v)
     mark = len(v.log)
+    start_ne_m = (v.truth[-1][1], v.truth[-1][2])
+    lost_s = v.sim_time_s()
     v.set_sim_param("SIM_GPS_DISABLE", 1)
     v.wait(lambda: "Failsafe activated: no position (GPS lost)" in v.texts, 60, "GPS loss")
     assert "Failsafe: Land" in v.texts
     touchdown = land_and_disarm(v)
+    unaided_s = v.sim_time_s() - lost_s
     assert FlightMode.LAND in modes_seen(v, mark)
     assert touchdown < SAFE_TOUCHDOWN_MPS
-    assert math.hypot(v.truth[-1][1], v.truth[-1][2]) < 5.0   # dead reckoning drifts a little
+    drift_m = math.hypot(v.truth[-1][1] - start_ne_m[0], v.truth[-1][2] - start_ne_m[1])
+    worst_bias_mps2 = math.sqrt(2.0) * ImuParams().accel_bias_mps2
+    assert drift_m < 0.5 * worst_bias_mps2 * unaided_s ** 2 + 1.0, (drift_m, unaided_s)
 
 
 def test_degraded_motor_is_detected_and_lands(vehicle_factory):
