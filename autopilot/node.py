@@ -76,6 +76,12 @@ NAN3 = (float("nan"),) * 3
 NAN4 = (float("nan"),) * 4
 GCS_DATAGRAMS_PER_POLL = 64   # per link and main-loop pass
 SIGNING_SAVE_S = 60.0         # wall seconds between saves of the signing timestamp
+# Lockstep: above this many queued log items the loop lets the writer thread catch up to the
+# low-water mark before taking the next sample (the recorder's queue drops at 20,000). The
+# simulator waits meanwhile, so logs stay whole at any speed and the vehicle sees nothing.
+LOG_HIGH_WATER = 8_000
+LOG_LOW_WATER = 2_000
+LOG_CATCH_UP_S = 0.1            # at most this wall time per wait (links are served between)
 POSITION_VALID_STD_M = 2.0      # horizontal 1σ below which the local position is usable
 CONTROL_ROWS = {   # the timing budget's controller row: what runs in the answer path
     "pid": "controller (pid: attitude+rate+mixer)",
@@ -1221,9 +1227,12 @@ class AutopilotNode:
         hal_fd = hal.fileno()    # None: a backend without one is polled every millisecond
         socks = [self.gcs.sock, self.api.sock] + ([hal_fd] if hal_fd is not None else [])
         links = [link for link in (self.sim, self.gcs, self.api) if link is not None]
+        lockstep = hal.lockstep
         last_hello = 0.0
         try:
             while not self.stop_requested:
+                if lockstep and self.logs.recorder.backlog > LOG_HIGH_WATER:
+                    self.logs.recorder.catch_up(LOG_LOW_WATER, LOG_CATCH_UP_S)
                 timeout = 0.05 if hal_fd is not None else 0.001
                 if self.gcs.has_pending or self.api.has_pending or self.logs.busy:
                     timeout = min(timeout, MavlinkUdp.COALESCE_S)  # telemetry or a log waits

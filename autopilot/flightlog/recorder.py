@@ -2,7 +2,9 @@
 
 The calls the node makes (``datagram``, ``tick``, ``event``) only append a tuple to a bounded
 queue — no encoding, no I/O, no lock — so recording never blocks the control loop. When the
-queue is full the item is dropped and counted. A background thread encodes (encode.py) and
+queue is full the item is dropped and counted. In lockstep the node lets the writer catch up
+between ticks (``catch_up``) before the queue fills: the simulator waits for the answer, so
+the wait costs wall time only and the log stays whole at any speed factor. A background thread encodes (encode.py) and
 writes MCAP (mcap_file.py), closing a chunk at least every ``flush_period_s`` of wall time.
 A write error (a full disk: ENOSPC) stops the file, never the vehicle: the recorder keeps an
 error the node turns into a STATUSTEXT (``take_error``), and tries again at the next file.
@@ -99,6 +101,7 @@ class Recorder:
         self._recording = False
         self.active_path: str | None = None
         self.dropped = 0
+        self.catch_up_s = 0.0       # wall seconds the node waited for the writer (lockstep)
         self.files = 0
         self._last_t_us = 0
         # Writer-thread state.
@@ -136,6 +139,29 @@ class Recorder:
             self.dropped += 1
         else:
             q.append(item)
+
+    @property
+    def backlog(self) -> int:
+        """Items queued and not yet written (cheap: the node checks it every loop pass)."""
+        return len(self._queue)
+
+    def catch_up(self, low_water: int, timeout_s: float) -> float:
+        """Wait, sleeping, until the writer has the queue down to ``low_water`` items or
+        ``timeout_s`` of wall time passed; the wall seconds waited. Only for a caller whose
+        clock stands still meanwhile (a lockstep simulator waits for the answer): a real
+        vehicle's loop never calls it, and there a full queue drops."""
+        thread = self._thread
+        start = self._wall()
+        if thread is None:
+            while len(self._queue) > low_water and self.pump(max_items=256):
+                pass
+        else:
+            while (len(self._queue) > low_water and thread.is_alive()
+                   and self._wall() - start < timeout_s):
+                time.sleep(0.0005)
+        waited_s = self._wall() - start
+        self.catch_up_s += waited_s
+        return waited_s
 
     def datagram(self, link: str, direction: str, t_us: int, data: bytes) -> None:
         """Raw MAVLink bytes (one datagram, any number of frames) that crossed ``link``;
@@ -363,7 +389,7 @@ class Recorder:
             if wall >= self._next_stats_wall:
                 self._next_stats_wall = wall + 1.0
                 st = {"written": self._written, "dropped": self.dropped, "lost": self._lost,
-                      "queued": len(self._queue),
+                      "queued": len(self._queue), "catch_up_s": round(self.catch_up_s, 3),
                       "time_regressions": f.time_regressions if f is not None else 0}
                 self._write(topics.RECORDER_STATS, self._last_t_us, encode.generic_json(st))
             if f is not None:
@@ -522,6 +548,10 @@ class NullRecorder:
     active_path = None
     recording = False
     dropped = 0
+    backlog = 0
+
+    def catch_up(self, *args) -> float:
+        return 0.0
 
     def datagram(self, *args) -> None: ...
     def tick(self, *args, **kwargs) -> None: ...

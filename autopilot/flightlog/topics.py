@@ -32,7 +32,8 @@ Stable topics (analysis tools may rely on the fields marked *):
 /mission/plan              the mission items (seq*, command*, frame, x, y, z, param1..4) and their
                            NED points* (pos_ned_m, null for items without a place); written at the
                            start of every file and whenever the plan changes.
-/recorder/stats            the recorder's own health, 1 Hz of wall time: written, dropped, queue.
+/recorder/stats            the recorder's own health, 1 Hz of wall time: written, dropped, queue,
+                           wall seconds the lockstep loop waited for the writer (catch_up_s).
 /tf                        foxglove.FrameTransforms: map (ENU, z up, for the 3D panel) → ned →
                            base_link_frd (estimate) and ned → truth_frd (ground truth); at
                            every viz_every-th tick / truth sample (decimated: the 3D panel

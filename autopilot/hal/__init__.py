@@ -157,6 +157,9 @@ class Hal:
     link = None
     #: Proof-of-life messages without readings received so far (see the module docstring).
     beats = 0
+    #: True when the sensors wait for each answer (a lockstep simulator): wall time the node
+    #: takes between ticks is then invisible to the vehicle. Hardware: False.
+    lockstep = False
 
     def fileno(self) -> int | None:
         """A file descriptor that becomes readable when a reading arrives, or None."""

@@ -109,6 +109,7 @@ class MavlinkHil(Hal):
 
     def __init__(self, link: MavlinkUdp, lockstep: bool = True):
         self.link = link
+        self.lockstep = lockstep
         self._flags = FLAG_LOCKSTEP if lockstep else 0
         self._time_us = 0     # the latest HIL_SENSOR's: BATTERY_STATUS carries no time
         self._offset_us = 0   # autopilot clock − simulator clock (non-zero after a restart)

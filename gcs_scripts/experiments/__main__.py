@@ -64,13 +64,21 @@ def _flights_section(records: dict, failed: dict) -> Section:
         ctl = sorted({c for _, c in r.fd.controllers})
         rows.append([f"`{name}`", {0: "PID", 1: "composite", 2: "NMPC"}.get(r.controller, "?"),
                      ", ".join(ctl) or "n/a", f"{r.fd.duration_s:.0f}", f"{r.wall_s:.0f}",
-                     "; ".join(dict.fromkeys(r.notes)) or "—"])
+                     f"{1e3 * log_gap_s(r):.0f}", "; ".join(dict.fromkeys(r.notes)) or "—"])
     for name, why in failed.items():
-        rows.append([f"`{name}`", "?", "—", "—", "—", "FAILED: " + why.splitlines()[0]])
+        rows.append([f"`{name}`", "?", "—", "—", "—", "—", "FAILED: " + why.splitlines()[0]])
     sec.table("Every SITL flight of this report",
               ["flight", "QS_CTRL", "controllers that flew (log)", "simulated s", "wall s",
-               "vehicle messages about the controller"], rows)
+               "largest log gap ms", "vehicle messages about the controller"], rows,
+              note="Largest log gap: the longest simulated time between two estimator samples "
+                   "in the flight log (one tick, 4 ms, when nothing was lost).")
     return sec
+
+
+def log_gap_s(record) -> float:
+    """The longest simulated time between consecutive estimator samples of a flight's log."""
+    t = record.fd.pos_ned_m.t_s
+    return float(max(t[1:] - t[:-1])) if len(t) > 1 else math.nan
 
 
 def _limitations_section() -> Section:
@@ -168,7 +176,8 @@ MATLAB/Simulink; differences are explained where we know why.
     path = write_report(args.out, sections, preamble)
     metrics = {s.name: {k: _json_safe(v) for k, v in s.metrics.items()} for s in sections}
     metrics["_run"] = {"flights": len(records), "failed": failed, "sim_s": sim_s, "wall_s": wall,
-                       "flight_wall_s": {n: r.wall_s for n, r in records.items()}}
+                       "flight_wall_s": {n: r.wall_s for n, r in records.items()},
+                       "log_gap_s": {n: _json_safe(log_gap_s(r)) for n, r in records.items()}}
     with open(os.path.join(args.out, "metrics.json"), "w") as f:
         json.dump(metrics, f, indent=1)
     print(f"experiments: wrote {path} ({sum(len(s.figures) for s in sections)} figures) "

@@ -120,9 +120,12 @@ def _sitl_rows(rec, step_s: float) -> dict:
     tw3, v3 = window(fd.truth_rpy_rad, dseg.t0_s, dseg.t1_s)
     y3 = np.degrees(v3[:, 1])
     t_dist = dseg.info["t_dist_s"]
-    r = recovery(tw3, y3, STEP_DEG, t_dist, ref_size=STEP_DEG)
-    pre = y3[(tw3 < t_dist) & (tw3 >= t_dist - 0.2)]
-    pre_err = float(np.abs(STEP_DEG - pre).max()) if len(pre) else math.nan
+    # The controller holds its EKF's pitch at 10°; the truth sits a few tenths off that (the
+    # EKF's attitude error), so the torque's effect is measured from the level held before it.
+    pre = y3[(tw3 < t_dist) & (tw3 >= t_dist - 0.5)]
+    held_deg = float(np.mean(pre)) if len(pre) else math.nan
+    r = recovery(tw3, y3, held_deg, t_dist, ref_size=STEP_DEG)
+    pre_err = held_deg - STEP_DEG
     final_err = abs(STEP_DEG - float(np.mean(y3[tw3 > tw3[-1] - 1.0])))
     return {"step": c1, "change": c2,
             "dist": [fmt(pre_err, ".3f", "°"), fmt(r.peak_deviation, ".3f", "°"),
@@ -204,10 +207,12 @@ test segments). The same controller code is also run in process on the linear ch
                    *SEED_COLS], step_rows)
         sec.table(f"A'. SITL flights: {TORQUE_DIST_NM} N·m pitch torque step {step_s:.0f} s "
                   "into a 10° hold (SIM_DIST_TY)",
-                  ["controller", "error before", "peak deviation", "recovery (±0.2°) s",
-                   "|error| at end", "seed"], dist_rows,
-                  note="\"Error before\" is the largest pitch error in the 0.2 s before the "
-                       "torque step: sensor noise through the EKF, the floor of the test.")
+                  ["controller", "held before − 10°", "peak deviation from it",
+                   "back within ±0.2° of it, s", "|error| at end", "seed"], dist_rows,
+                  note="\"Held before\" is the mean true pitch in the 0.5 s before the torque "
+                       "step, minus the 10° target: the EKF's attitude error, which the "
+                       "controller cannot see. Deviation and recovery are measured from that "
+                       "level, so they are the torque's effect alone.")
         _sitl_figure(sec, traces, step_s, out_dir)
     # -- B, C: in process ---------------------------------------------------------------------
     sp10, sp8 = math.radians(STEP_DEG), math.radians(CHANGE_DEG)
@@ -274,8 +279,9 @@ gains (1.2/0.5/0.1) on our channel the PID overshoots far more (`bench/controlle
 "PID, seed gains"): the gains do not transfer between airframes. The SITL flight adds what
 the seed's simulation lacks — sensor noise through the EKF, motor lag, an open-loop height
 under an attitude target — so steady-state errors are the noise floor, not zero. In SITL as in
-the seed, the torque step is where the three differ: the PID alone keeps an offset (its I term
-is slow), the DMC and the composite (which is the DMC once |e| < 0.27°) reject it within a
-fraction of a second, and the PX4-style cascade's rate integrator takes over a second.
+the seed, the torque step is where the three differ (table A'): the PID alone keeps an offset
+(its I term is slow); the DMC and the composite (which is the DMC once |e| < 0.27°) deviate
+least and are back first; the PX4-style cascade, whose rate integrator has to take the torque
+up, deviates most.
 """)
     return sec

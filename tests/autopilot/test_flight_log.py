@@ -27,7 +27,7 @@ def logging_vehicle(spawn):
     """``logging_vehicle(log_dir)`` → (Vehicle, autopilot process); closed at the end."""
     made = []
 
-    def start(log_dir: str) -> tuple[Vehicle, object]:
+    def start(log_dir: str, prefix: tuple[str, ...] = ()) -> tuple[Vehicle, object]:
         procs = []
 
         def keep(*args):
@@ -35,7 +35,7 @@ def logging_vehicle(spawn):
             procs.append(p)
             return p
 
-        v = Vehicle.start(keep, ap_args=("--log-dir", log_dir))
+        v = Vehicle.start(keep, ap_args=("--log-dir", log_dir), prefix=prefix)
         made.append(v)
         return v, procs[0]
 
@@ -99,6 +99,27 @@ def test_a_flight_is_logged_with_every_topic_monotonic_times_and_truth_matching(
     assert max(-row["pos_ned_m"][2] for _, row in truth.items()) > 2.7   # the climb is in it
     events = [d["text"] for _, d in log.decoded(topics.EVENTS)]
     assert any("Armed" in t or "armed" in t for t in events)
+
+
+def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_path):
+    """Simulator, autopilot and the log's writer thread on one CPU at full speed: the writer
+    gets the CPU only when the loop lets it. Without the lockstep catch-up its queue filled
+    in about a minute of flight and the log lost seconds at a time (13,604 items dropped, 55
+    gaps over 0.1 s in the 120 s bench mission)."""
+    v, _ = logging_vehicle(str(tmp_path), prefix=("taskset", "-c", "0"))
+    take_off(v, 3.0)
+    v.fly_for(100.0)
+    assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: not v.armed, 30, "disarm")
+    [path] = glob.glob(str(tmp_path / "*.mcap"))
+    log = v.wait(lambda: closed_log(path), 60, "the log file closed")
+    stamps_ns = [t for t, _ in log.decoded(topics.ESTIMATOR_STATE)]
+    span_s = (stamps_ns[-1] - stamps_ns[0]) * 1e-9
+    assert span_s > 100.0
+    assert len(stamps_ns) == pytest.approx(span_s * TICK_HZ, rel=0.01)
+    assert max(b - a for a, b in zip(stamps_ns, stamps_ns[1:])) < 3e9 / TICK_HZ
+    stats = log.decoded(topics.RECORDER_STATS)[-1][1]
+    assert stats["dropped"] == 0 and stats["catch_up_s"] > 0.0, stats
 
 
 def test_the_log_downloads_over_mavlink_byte_for_byte(logging_vehicle, tmp_path):

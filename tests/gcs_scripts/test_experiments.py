@@ -44,6 +44,10 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
         assert (out / f).stat().st_size > 10_000, f        # a drawn figure, not an empty file
     metrics = json.loads((out / "metrics.json").read_text())
     assert not metrics["_run"]["failed"]
+    # Every flight's log is whole: flights share CPUs here, and the log writer must not lose
+    # seconds of them (it did while pinned flights starved it).
+    for name, gap_s in metrics["_run"]["log_gap_s"].items():
+        assert gap_s is not None and gap_s < 0.01, (name, gap_s)
     for seed in ("seed000", "seed001", "seed002"):
         values = metrics[seed]
         assert values, seed

@@ -165,6 +165,25 @@ def test_a_full_queue_drops_and_counts_instead_of_blocking(tmp_path, flight, clo
     assert st.queued == 0 and st.written > 0
 
 
+def test_catch_up_brings_the_queue_down_to_the_low_water_mark(tmp_path, flight, clock):
+    rec = _recorder(tmp_path, clock)
+    flight.fly(rec, 0, 40, pump=False)          # 3 items a tick (+ the start)
+    before = rec.backlog
+    assert before >= 120
+    rec.catch_up(50, timeout_s=1.0)
+    assert rec.backlog <= 50 and rec.status().dropped == 0
+    assert rec.status().written > 0
+    rec.close()
+
+
+def test_catch_up_on_the_writer_thread_waits_for_it(tmp_path, flight):
+    rec = Recorder(str(tmp_path), 1, utc_clock=lambda: 1_796_000_000.0)   # its own thread
+    flight.fly(rec, 0, 400, pump=False)
+    waited_s = rec.catch_up(0, timeout_s=10.0)
+    assert rec.backlog == 0 and waited_s == rec.catch_up_s and waited_s < 10.0
+    rec.close()
+
+
 def test_a_full_disk_stops_the_log_not_the_vehicle_and_says_so_once(tmp_path, flight, clock):
     rec = _recorder(tmp_path, clock, open_file=lambda path: open("/dev/full", "wb"))
     flight.fly(rec, 0, 3)                      # the start flush fails: ENOSPC
