@@ -42,6 +42,7 @@ from concurrent.futures import ThreadPoolExecutor
 from scipy.optimize import differential_evolution
 from tqdm import tqdm
 
+from gcs_scripts.campaign_run import CpuPin
 from gcs_scripts.param_client import REAL32, ParamValue
 from gcs_scripts.param_file import ParamFileError, write_params_file
 from gcs_scripts.tool import EXIT_BAD_INPUT, EXIT_FAILED
@@ -54,6 +55,7 @@ from gcs_scripts.tuning.sitl_flights import (FlightError, probe_flight, rate_ste
                                              step_flight)
 from gcs_scripts.tuning.state import StateError, TuneState, evaluation_key
 from gcs_scripts.tuning.zn import RULES, PidGains, UltimateGainSearch, zn_gains
+from quadsitl.cores import pin_pairs
 
 PROG = "python -m gcs_scripts.tune"
 PENALTY = 1e3            # cost of a flight that did not complete (ITAE of a good one: ~0.1)
@@ -252,9 +254,12 @@ def tune_search(run: Runner, loop: Loop, centre: PidGains, cond: dict, method: s
     bar = tqdm(total=population * (generations + 1), desc=f"{loop.name} {method}",
                unit="flight", leave=True, file=sys.stderr)
 
+    pin = pin_pairs(workers)    # 2 vehicles on 2 cores unpinned spin against each other
+
     def objective(x) -> float:
         params = loop.to_params(gains_of(x))[0]
-        rec = run.step(loop, params, cond, label="search")
+        with CpuPin(pin):       # the vehicle's processes inherit this thread's CPU
+            rec = run.step(loop, params, cond, label="search")
         c = run.step_cost(rec)
         evaluated.append((c, params))
         bar.update(1)

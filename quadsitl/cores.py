@@ -13,3 +13,9 @@ def fleet_cores(count: int) -> list[int | None]:
     if count <= 1 or 2 * count <= len(cpus):
         return [None] * count
     return [cpus[k % len(cpus)] for k in range(count)]
+
+
+def pin_pairs(count: int) -> bool:
+    """True when ``count`` lockstep vehicles flying at once should each have their pair of
+    processes on a CPU of its own (``gcs_scripts.campaign_run.CpuPin``): the same rule."""
+    return count > 1 and 2 * count > len(os.sched_getaffinity(0))

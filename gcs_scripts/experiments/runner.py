@@ -1,7 +1,6 @@
 """Running the experiments' SITL flights: one isolated vehicle per flight, a few at a time."""
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 import tempfile
@@ -10,11 +9,12 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
+from gcs_scripts.campaign_run import CpuPin
 from gcs_scripts.flights import FlightRecord, run_flight
 from gcs_scripts.link import LinkError
 from gcs_scripts.param_client import ParamError
-from gcs_scripts.campaign_run import CpuPin
 from gcs_scripts.sitl import SitlConfig, SitlError, free_instance
+from quadsitl.cores import pin_pairs
 
 # Instances for the experiments, away from those tests and other tools pick (0…, 30, 40…):
 # instance i's API port 14580+i is instance i−20's simulator control port 14600+(i−20), so
@@ -97,7 +97,7 @@ def fly_all(specs, jobs: int = 1, log=None) -> dict[str, FlightRecord | str]:
     # More processes than cores: each flight's pair on a core of its own, where neither spins
     # (2 jobs on 2 cores unpinned: each flight 2-3× slower, the whole run slower than 1 job).
     global _pin
-    _pin = 2 * jobs > len(os.sched_getaffinity(0))
+    _pin = pin_pairs(jobs)
     pool = ThreadPoolExecutor(max_workers=jobs)
     try:
         futures = {s.name: pool.submit(_fly, s, log, log_dir) for s in specs}

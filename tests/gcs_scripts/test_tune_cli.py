@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import pytest
 
@@ -92,6 +93,31 @@ def test_de_quick_run_writes_params_and_report_and_a_rerun_flies_nothing(tmp_pat
     again = json.loads((tmp_path / "t.json").read_text())
     assert again["flown"] == 0 and again["reused"] > 0
     assert again["per_loop"]["rollrate"]["gain_sets"] == L["gain_sets"]
+
+
+def test_parallel_search_flights_each_hold_a_cpu_when_vehicles_outnumber_the_cores(
+        tmp_path, fake, monkeypatch):
+    """--workers W flies W vehicles at once; with more processes than cores each flight's
+    pair runs pinned to a CPU no other flight holds (the campaign's CpuPin)."""
+    cpus_seen = []
+    real_step = fake.step
+
+    def step(*args, **kwargs):
+        cpus_seen.append(frozenset(os.sched_getaffinity(0)))
+        return real_step(*args, **kwargs)
+
+    monkeypatch.setattr(tune, "step_flight", step)
+    monkeypatch.setattr(tune, "rate_step_flight", step)
+    monkeypatch.setattr(tune, "pin_pairs", lambda count: count > 1)
+    all_cpus = frozenset(os.sched_getaffinity(0))
+    assert tune.main(["--method", "de", "--quick", "--workers", "2", *_args(tmp_path)]) == 0
+    # The search's flights (ZN's gains among them) pinned, one CPU each; the held-out flights
+    # after it, flown one at a time, and this process afterwards: every CPU again.
+    pinned = cpus_seen.index(all_cpus)          # the first flight on every CPU
+    if len(all_cpus) > 1:
+        assert pinned >= 4 and all(len(c) == 1 for c in cpus_seen[:pinned]), cpus_seen
+    assert all(c == all_cpus for c in cpus_seen[pinned:]), cpus_seen
+    assert frozenset(os.sched_getaffinity(0)) == all_cpus
 
 
 def test_an_interrupted_run_continues_where_it_stopped(tmp_path, fake, monkeypatch):

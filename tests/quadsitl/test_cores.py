@@ -25,3 +25,8 @@ def test_more_processes_than_cores_puts_each_pair_on_one_core_in_turn(monkeypatc
 def test_a_single_vehicle_is_never_pinned_even_on_one_core(monkeypatch):
     _on_cpus(monkeypatch, [0])
     assert cores.fleet_cores(1) == [None]
+
+
+def test_parallel_flights_are_pinned_only_when_their_processes_outnumber_the_cores(monkeypatch):
+    _on_cpus(monkeypatch, [0, 1, 2, 3])
+    assert [cores.pin_pairs(n) for n in (1, 2, 3, 8)] == [False, False, True, True]
