@@ -4,20 +4,35 @@ PX4 trajectory_setpoint semantics (NaN = not controlled). Takeoff, hold, reposit
 move along a LineSegment: the setpoint travels at the mode's speed and brakes into its end,
 with velocity feed-forward; the mission's jerk-limited moves are the MissionExecutor's.
 Landing holds the horizontal position and descends at MPC_LAND_SPEED under velocity control.
+
+Hold entered at speed (a paused mission, HOLD from a move) stops ahead, as PX4's multirotor
+Loiter does: the hold point is the braking distance ahead along the course over ground,
+v·(v / (2·MPC_ACC_HOR) + 0.6 s) (PX4's estimate: a jerk-limited stop with an acceleration ramp
+of 0.6·MPC_JERK_AUTO), and a jerk-limited setpoint starting at the vehicle's velocity brakes
+into it. Holding where the switch happened would overshoot and fly back.
 """
 from __future__ import annotations
 
 import math
 
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
+from autopilot.jerk_limited import JerkLimitedPoint
 from autopilot.mission_executor import MissionExecutor
 from autopilot.modes import FlightMode
-from autopilot.trajectory import LineSegment
+from autopilot.trajectory import LineSegment, MotionLimits, arrived, velocity_toward
 from autopilot.vehicle_params import NavigationParams
 from quadsitl.rotation import euler_from_quat
 
 NAN = float("nan")
 TAKEOFF_BRAKE_MPS2 = 0.5
+BRAKE_RAMP_S = 0.6        # PX4's braking estimate: the deceleration ramps up in 0.6 s
+BRAKE_MIN_MPS = 0.2       # slower than this, hold where the vehicle is
+
+
+def braking_distance_m(speed_mps: float, acc_mps2: float) -> float:
+    """How far a multirotor at ``speed_mps`` travels while it brakes to a stop (PX4's
+    estimate for its Loiter: constant deceleration ``acc_mps2`` after a ramp)."""
+    return speed_mps * (speed_mps / (2.0 * acc_mps2) + BRAKE_RAMP_S)
 
 
 class Navigator:
@@ -31,6 +46,7 @@ class Navigator:
         self.rtl_destination_ned_m = self.home_ned_m
         self.mission: MissionExecutor | None = None
         self._segment: LineSegment | None = None
+        self._brake: JerkLimitedPoint | None = None   # hold entered at speed: braking into it
         self._sp = (0.0, 0.0, 0.0)
         self._rtl_phase = ""
         self._landing = False
@@ -45,6 +61,7 @@ class Navigator:
         p = self.params
         self._landing = False
         self._segment = None
+        self._brake = None
         if mode == FlightMode.TAKEOFF:
             self.takeoff_target_z_m = takeoff_target_z_m
             self.hold_ned_m = (here[0], here[1], takeoff_target_z_m)
@@ -52,7 +69,7 @@ class Navigator:
                                         TAKEOFF_BRAKE_MPS2)
         elif mode == FlightMode.LOITER:
             if not (self.hold_ned_m[2] == self.takeoff_target_z_m and self._near(here, 0.6)):
-                self.hold_ned_m = here  # not just after a takeoff: hold where we are
+                self._hold_ahead(here, state.vel_ned_mps)  # not just after a takeoff
         elif mode == FlightMode.LAND:
             self.hold_ned_m = here
         elif mode == FlightMode.RTL:
@@ -66,6 +83,38 @@ class Navigator:
                           self.home_ned_m[2] - p.takeoff_alt_m)
         self._sp = here if self._segment is None else self._segment.start
 
+    def hold_at(self, state: VehicleState) -> None:
+        """Hold exactly where the vehicle is, whatever its speed (a fence breach: braking on
+        would carry it further out)."""
+        self._brake = None
+        self._segment = None
+        self.hold_ned_m = self._sp = tuple(float(v) for v in state.pos_ned_m)
+
+    def _hold_ahead(self, here, vel_ned_mps) -> None:
+        """Hold where a stop from the present velocity ends (see the module docstring)."""
+        vn, ve, vd = (float(v) for v in vel_ned_mps)
+        speed = math.hypot(vn, ve)
+        if not speed >= BRAKE_MIN_MPS:      # also NaN: no velocity known
+            self.hold_ned_m = here
+            return
+        p = self.params
+        d = braking_distance_m(speed, p.acc_hor_mps2) / speed
+        self.hold_ned_m = (here[0] + vn * d, here[1] + ve * d, here[2])
+        self._brake = JerkLimitedPoint(here, (vn, ve, vd), jerk_mps3=p.jerk_auto_mps3,
+                                       acc_mps2=p.acc_hor_mps2)
+
+    def _braking_setpoint(self, dt_s: float) -> TrajectorySetpoint:
+        p, pt, hold = self.params, self._brake, self.hold_ned_m
+        limits = MotionLimits(max(p.cruise_speed_mps, pt.speed_mps), p.auto_up_mps,
+                              p.auto_down_mps, p.acc_hor_mps2, p.jerk_auto_mps3)
+        pt.step(velocity_toward(pt.pos_ned_m, hold, 0.0, limits), dt_s)
+        if arrived(pt, hold):
+            self._brake = None
+            return TrajectorySetpoint(pos_ned_m=hold, vel_ned_mps=(0.0, 0.0, 0.0),
+                                      yaw_rad=self.hold_yaw_rad)
+        return TrajectorySetpoint(pos_ned_m=pt.pos_ned_m, vel_ned_mps=pt.vel_ned_mps,
+                                  acc_ned_mps2=pt.acc_ned_mps2, yaw_rad=self.hold_yaw_rad)
+
     def _near(self, here, dist_m: float) -> bool:
         return math.dist(here, self.hold_ned_m) < dist_m
 
@@ -75,6 +124,7 @@ class Navigator:
         speed = speed_mps if math.isfinite(speed_mps) and speed_mps > 0 else \
             self.params.cruise_speed_mps
         self._segment = LineSegment(here, target_ned_m, speed, self.params.acc_hor_mps2 / 2)
+        self._brake = None
         self.hold_ned_m = tuple(float(v) for v in target_ned_m)
 
     # ---- RTL ----------------------------------------------------------------------------
@@ -142,6 +192,8 @@ class Navigator:
                 self._rtl_next()
             return TrajectorySetpoint(pos_ned_m=self._sp, vel_ned_mps=vel,
                                       yaw_rad=self.hold_yaw_rad)
+        if self._brake is not None and mode == FlightMode.LOITER:
+            return self._braking_setpoint(dt_s)
         return TrajectorySetpoint(pos_ned_m=self.hold_ned_m, vel_ned_mps=(0.0, 0.0, 0.0),
                                   yaw_rad=self.hold_yaw_rad)
 

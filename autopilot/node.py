@@ -625,6 +625,9 @@ class AutopilotNode:
             if not acted and trig.action >= Action.HOLD:
                 acted = True
                 self._failsafe_action(trig.action)
+                if trig.name == "fence" and cmdr.mode == FlightMode.LOITER:
+                    # No braking on into the fence: hold where the breach was seen.
+                    self.navigator.hold_at(self.state)
         if self.terminated and cmdr.armed and landed:
             cmdr.disarm(True, force=True, reason="flight termination")
         for text in cmdr.take_events():

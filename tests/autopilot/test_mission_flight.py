@@ -131,6 +131,14 @@ def test_twelve_waypoint_mission_with_jump_loiters_speed_change_pause_and_landin
     cur = v.wait_message("MISSION_CURRENT")
     assert cur.seq == PAUSE_AFTER + 1 and cur.mission_state == MAV.MISSION_STATE_PAUSED
     assert truth_speed(paused, paused[-1][0] - 1.0, paused[-1][0])[-1] < 0.3  # held still
+    # Paused at speed, it brakes into a stop ahead (PX4's braking distance), not back to
+    # where the pause came: along its course it gives back less than half a metre.
+    (t0, n0, e0, _), (t1, n1, e1, _) = paused[0], paused[1]
+    speed0 = math.hypot(n1 - n0, e1 - e0) / (t1 - t0)
+    assert speed0 > 2.0
+    un, ue = (n1 - n0) / (speed0 * (t1 - t0)), (e1 - e0) / (speed0 * (t1 - t0))
+    along = [(n - n0) * un + (e - e0) * ue for _, n, e, _ in paused]
+    assert max(along) - along[-1] < 0.5 and along[-1] > 0.5 * speed0 ** 2 / (2 * 3.0)
     assert set_mode(v, FlightMode.MISSION) == MAV.MAV_RESULT_ACCEPTED
     cur = v.wait_message("MISSION_CURRENT", lambda m: m.mission_state
                          == MAV.MISSION_STATE_ACTIVE)
