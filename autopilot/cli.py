@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from autopilot.flightlog.recorder import LOG_QUEUE_ITEMS
 from autopilot.node import ApConfig, AutopilotNode
 from quadsitl.airframe import AirframeError, available_airframes
 from quadsitl.cliargs import parse_param, stop_on_signals
@@ -27,6 +28,16 @@ def parse_port(text: str) -> int:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"expected a TCP port 0..65535, got {text!r}")
     return port
+
+
+def _log_queue(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 100:
+        raise argparse.ArgumentTypeError(f"expected at least 100 items, got {text!r}")
+    return n
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-split", choices=("flight", "run"), default="flight",
                    help="one log per flight, arming to disarming (PX4's default), or one for "
                         "the whole run")
+    p.add_argument("--log-queue", type=_log_queue, default=LOG_QUEUE_ITEMS, metavar="ITEMS",
+                   help="the recorder's queue between the control loop and its writer thread "
+                        f"(as PX4's logger -b buffer; default {LOG_QUEUE_ITEMS:,} items)")
     p.add_argument("--foxglove-port", type=parse_port, default=0, metavar="PORT",
                    help="live view: serve the flight log's topics and a 3D scene over "
                         "Foxglove's WebSocket protocol on ws://127.0.0.1:PORT (Foxglove's "
@@ -73,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
                                       gcs_bind=args.gcs_bind, gcs_remote=args.gcs_remote,
                                       api_remote=args.api_remote, params=dict(args.param),
                                       storage_dir=args.storage_dir, log_dir=args.log_dir,
-                                      log_split=args.log_split))
+                                      log_split=args.log_split, log_queue=args.log_queue))
     except (AirframeError, ParamError, ValueError, OSError) as exc:
         print(f"autopilot: {exc}", file=sys.stderr)
         return 2

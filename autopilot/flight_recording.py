@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.flightlog import NullRecorder, Recorder, mavlink_replies
+from autopilot.flightlog.recorder import LOG_QUEUE_ITEMS
 from autopilot.flightlog.log_protocol import LogProtocol, Pacer
 from autopilot.flightlog.log_store import LogStore
 
@@ -27,10 +28,12 @@ REPLIES_PER_DATAGRAM = 40   # LOG_DATA frames batched into one UDP datagram (~4.
 
 class FlightRecording:
     def __init__(self, node: "AutopilotNode", log_dir: str | None, split: str = "flight",
-                 foxglove_port: int = 0):
+                 foxglove_port: int = 0, queue_max: int = LOG_QUEUE_ITEMS):
         self.node = node
         self.split = split
-        self.recorder = (Recorder(log_dir, node.sysid, split=split, metadata=self._metadata())
+        self.queue_max = queue_max
+        self.recorder = (Recorder(log_dir, node.sysid, split=split, metadata=self._metadata(),
+                                  queue_max=queue_max)
                          if log_dir else NullRecorder())
         self.enabled = bool(log_dir)
         self.live = None
@@ -72,7 +75,8 @@ class FlightRecording:
         else:
             # Live only: a recorder without files, fed from the same taps and ticks.
             self.recorder = Recorder(None, self.node.sysid, split=self.split,
-                                     metadata=self._metadata(), live=live)
+                                     metadata=self._metadata(), live=live,
+                                     queue_max=self.queue_max)
             self.enabled = True
             self._tap_links()
             items = getattr(self.node, "mission_items", None)

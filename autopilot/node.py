@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import development as mavlink_dev
 from autopilot import link_guard, standard_modes, telemetry
 from autopilot.commands import PX4_VERSION, CommandHandler
 from autopilot.flight_recording import FlightRecording
+from autopilot.flightlog.recorder import LOG_QUEUE_ITEMS
 from autopilot.manual_control import ManualControlParams
 from autopilot.offboard import OffboardParams, elapsed_on_link_s
 from autopilot.pilot_inputs import EXTERNAL_MODES, PilotInputs, climbing
@@ -76,12 +77,10 @@ NAN3 = (float("nan"),) * 3
 NAN4 = (float("nan"),) * 4
 GCS_DATAGRAMS_PER_POLL = 64   # per link and main-loop pass
 SIGNING_SAVE_S = 60.0         # wall seconds between saves of the signing timestamp
-# Lockstep: above this many queued log items the loop lets the writer thread catch up to the
-# low-water mark before taking the next sample (the recorder's queue drops at 20,000). The
-# simulator waits meanwhile, so logs stay whole at any speed and the vehicle sees nothing.
-LOG_HIGH_WATER = 8_000
-LOG_LOW_WATER = 2_000
-LOG_CATCH_UP_S = 0.1            # at most this wall time per wait (links are served between)
+# Lockstep: with the log's queue behind, the loop lets the writer thread catch up before it
+# takes the next sample (the simulator waits meanwhile, so logs stay whole at any speed and
+# the vehicle sees nothing), at most this wall time per wait (links are served between).
+LOG_CATCH_UP_S = 0.1
 POSITION_VALID_STD_M = 2.0      # horizontal 1σ below which the local position is usable
 CONTROL_ROWS = {   # the timing budget's controller row: what runs in the answer path
     "pid": "controller (pid: attitude+rate+mixer)",
@@ -102,6 +101,7 @@ class ApConfig:
     storage_dir: str | None = None            # parameters and missions persist here
     log_dir: str | None = None                # flight logs (MCAP) are written here
     log_split: str = "flight"                 # one file per flight (arm → disarm) or per run
+    log_queue: int = LOG_QUEUE_ITEMS          # the recorder's queue bound (items)
 
 
 class AutopilotNode:
@@ -169,7 +169,7 @@ class AutopilotNode:
         if self.sim is not None:
             self.streams.append(Stream(self.sim, SIM_RATES_HZ))
         self.commands = CommandHandler(self)
-        self.logs = FlightRecording(self, cfg.log_dir, cfg.log_split)
+        self.logs = FlightRecording(self, cfg.log_dir, cfg.log_split, queue_max=cfg.log_queue)
         self.reboot_requested = False
         self.mission_items: list[mi.MissionItem] = []
         self._last_imu = None       # the latest ImuFrame
@@ -1234,8 +1234,8 @@ class AutopilotNode:
         last_hello = 0.0
         try:
             while not self.stop_requested:
-                if lockstep and self.logs.recorder.backlog > LOG_HIGH_WATER:
-                    self.logs.recorder.catch_up(LOG_LOW_WATER, LOG_CATCH_UP_S)
+                if lockstep and self.logs.recorder.behind:
+                    self.logs.recorder.catch_up(timeout_s=LOG_CATCH_UP_S)
                 timeout = 0.05 if hal_fd is not None else 0.001
                 if self.gcs.has_pending or self.api.has_pending or self.logs.busy:
                     timeout = min(timeout, MavlinkUdp.COALESCE_S)  # telemetry or a log waits

@@ -3,7 +3,7 @@
 The calls the node makes (``datagram``, ``tick``, ``event``) only append a tuple to a bounded
 queue — no encoding, no I/O, no lock — so recording never blocks the control loop. When the
 queue is full the item is dropped and counted. In lockstep the node lets the writer catch up
-between ticks (``catch_up``) before the queue fills: the simulator waits for the answer, so
+between ticks (``behind``, ``catch_up``) before the queue fills: the simulator waits for the answer, so
 the wait costs wall time only and the log stays whole at any speed factor. A background thread encodes (encode.py) and
 writes MCAP (mcap_file.py), closing a chunk at least every ``flush_period_s`` of wall time.
 A write error (a full disk: ENOSPC) stops the file, never the vehicle: the recorder keeps an
@@ -43,6 +43,10 @@ from .frames import split_frames
 from .mcap_file import LogFile
 
 SPLITS = ("flight", "run")
+LOG_QUEUE_ITEMS = 20_000    # default queue bound (a tick is 3 items, a datagram 1)
+# Lockstep: above this share of the bound the loop lets the writer catch up, down to the low
+# share, before the next sample (see ``catch_up``).
+CATCH_UP_HIGH, CATCH_UP_LOW = 0.4, 0.1
 
 # Queue item kinds (first element of each tuple).
 _DGRAM, _TICK, _EVENT, _PLAN, _ORIGIN, _START, _STOP, _CLOSE, _MUTE = range(9)
@@ -69,7 +73,7 @@ def log_file_name(utc_s: float, sysid: int) -> str:
 
 class Recorder:
     def __init__(self, log_dir: str | None, sysid: int, *, split: str = "flight",
-                 queue_max: int = 20_000, flush_period_s: float = 1.0, viz_every: int = 5,
+                 queue_max: int = LOG_QUEUE_ITEMS, flush_period_s: float = 1.0, viz_every: int = 5,
                  chunk_size: int = 1 << 20, compression: str = "zstd",
                  wall_clock=time.monotonic, utc_clock=time.time, open_file=None,
                  start_thread: bool = True, metadata: dict[str, str] | None = None,
@@ -87,6 +91,7 @@ class Recorder:
         self._queue: deque = deque()
         self._preroll: deque = deque(maxlen=preroll)
         self._queue_max = queue_max
+        self._high_water = int(CATCH_UP_HIGH * queue_max)
         self._flush_period_s = flush_period_s
         self._viz_every = viz_every
         self._chunk_size = chunk_size
@@ -145,11 +150,19 @@ class Recorder:
         """Items queued and not yet written (cheap: the node checks it every loop pass)."""
         return len(self._queue)
 
-    def catch_up(self, low_water: int, timeout_s: float) -> float:
-        """Wait, sleeping, until the writer has the queue down to ``low_water`` items or
-        ``timeout_s`` of wall time passed; the wall seconds waited. Only for a caller whose
-        clock stands still meanwhile (a lockstep simulator waits for the answer): a real
-        vehicle's loop never calls it, and there a full queue drops."""
+    @property
+    def behind(self) -> bool:
+        """The queue is past its catch-up mark (CATCH_UP_HIGH of its bound)."""
+        return len(self._queue) > self._high_water
+
+    def catch_up(self, low_water: int | None = None, timeout_s: float = 0.1) -> float:
+        """Wait, sleeping, until the writer has the queue down to ``low_water`` items
+        (default CATCH_UP_LOW of its bound) or ``timeout_s`` of wall time passed; the wall
+        seconds waited. Only for a caller whose clock stands still meanwhile (a lockstep
+        simulator waits for the answer): a real vehicle's loop never calls it, and there a
+        full queue drops."""
+        if low_water is None:
+            low_water = int(CATCH_UP_LOW * self._queue_max)
         thread = self._thread
         start = self._wall()
         if thread is None:
@@ -549,8 +562,9 @@ class NullRecorder:
     recording = False
     dropped = 0
     backlog = 0
+    behind = False
 
-    def catch_up(self, *args) -> float:
+    def catch_up(self, *args, **kwargs) -> float:
         return 0.0
 
     def datagram(self, *args) -> None: ...

@@ -27,7 +27,8 @@ def logging_vehicle(spawn):
     """``logging_vehicle(log_dir)`` → (Vehicle, autopilot process); closed at the end."""
     made = []
 
-    def start(log_dir: str, prefix: tuple[str, ...] = ()) -> tuple[Vehicle, object]:
+    def start(log_dir: str, prefix: tuple[str, ...] = (),
+              ap_args: tuple[str, ...] = ()) -> tuple[Vehicle, object]:
         procs = []
 
         def keep(*args):
@@ -35,7 +36,7 @@ def logging_vehicle(spawn):
             procs.append(p)
             return p
 
-        v = Vehicle.start(keep, ap_args=("--log-dir", log_dir), prefix=prefix)
+        v = Vehicle.start(keep, ap_args=("--log-dir", log_dir, *ap_args), prefix=prefix)
         made.append(v)
         return v, procs[0]
 
@@ -104,18 +105,19 @@ def test_a_flight_is_logged_with_every_topic_monotonic_times_and_truth_matching(
 def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_path):
     """Simulator, autopilot and the log's writer thread on one CPU at full speed: the writer
     gets the CPU only when the loop lets it. Without the lockstep catch-up its queue filled
-    in about a minute of flight and the log lost seconds at a time (13,604 items dropped, 55
-    gaps over 0.1 s in the 120 s bench mission)."""
-    v, _ = logging_vehicle(str(tmp_path), prefix=("taskset", "-c", "0"))
+    and the log lost seconds at a time (the 120 s bench mission: 13,604 items dropped in 55
+    gaps over 0.1 s). A queue of 2,000 items (default 20,000) fills within this flight."""
+    v, _ = logging_vehicle(str(tmp_path), prefix=("taskset", "-c", "0"),
+                           ap_args=("--log-queue", "2000"))
     take_off(v, 3.0)
-    v.fly_for(100.0)
+    v.fly_for(30.0)
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED
     v.wait(lambda: not v.armed, 30, "disarm")
     [path] = glob.glob(str(tmp_path / "*.mcap"))
     log = v.wait(lambda: closed_log(path), 60, "the log file closed")
     stamps_ns = [t for t, _ in log.decoded(topics.ESTIMATOR_STATE)]
     span_s = (stamps_ns[-1] - stamps_ns[0]) * 1e-9
-    assert span_s > 100.0
+    assert span_s > 30.0
     assert len(stamps_ns) == pytest.approx(span_s * TICK_HZ, rel=0.01)
     assert max(b - a for a, b in zip(stamps_ns, stamps_ns[1:])) < 3e9 / TICK_HZ
     stats = log.decoded(topics.RECORDER_STATS)[-1][1]
