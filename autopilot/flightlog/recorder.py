@@ -165,9 +165,10 @@ class Recorder:
             low_water = int(CATCH_UP_LOW * self._queue_max)
         thread = self._thread
         start = self._wall()
-        if thread is None:
-            while len(self._queue) > low_water and self.pump(max_items=256):
-                pass
+        if thread is None:          # no writer thread (tests): write here
+            while len(self._queue) > low_water:
+                if not self.pump(max_items=256):
+                    break
         else:
             while (len(self._queue) > low_water and thread.is_alive()
                    and self._wall() - start < timeout_s):
