@@ -117,5 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         if node.ticks:
             title = (f"autopilot: timing budget, QS_CTRL {node.controllers.selected} at exit, "
                      f"{node.ticks} sensor ticks")
-            print(format_budget_table(node.timing_rows(), title), flush=True)
+            # One write, newline included: a process sharing the output file (the simulator,
+            # stopped at the same moment) cannot land inside the table's last line.
+            print(format_budget_table(node.timing_rows(), title) + "\n", end="", flush=True)
     return 0

@@ -64,7 +64,11 @@ class BenchVehicle(SitlVehicle):
         return tuple(pin + [a for a in cmd if a != "--quiet"] for cmd in super().commands())
 
     def stop(self) -> None:
-        stop_processes(self.procs)      # SIGINT: both print their figures and exit
+        # SIGINT: each prints its figures and exits, one after the other: they share one
+        # output file, and a line the simulator wrote while the autopilot was printing once
+        # landed before the newline of the timing table's last row.
+        for p in self.procs:
+            stop_processes([p])
         if not self._out.closed:
             self.exit_text = self.output(tail_chars=1 << 24)
         super().stop()
@@ -136,4 +140,8 @@ def fly_plan(plan: MissionPlan, controller: int = 0, cores: set[int] | None = No
                                     sim_s)}
     out.update(exit_figures(v.exit_text))
     out["ap_out"] = v.exit_text
+    if "whole cycle" not in out["budget"]:
+        print(f"bench: QS_CTRL {controller}: the autopilot's timing table is incomplete "
+              f"({len(out['budget'])} rows); the processes' output ends:\n"
+              f"{v.exit_text[-4000:]}", file=sys.stderr)
     return out

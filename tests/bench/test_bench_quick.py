@@ -62,7 +62,7 @@ def test_quick_bench_reports_every_row_with_finite_figures_and_ratios(tmp_path):
         assert m["target"].startswith("≥") and m["met"] == (m["values"][0] >= float(
             m["target"].strip("≥ ×")))
         budget = {r["name"]: r for r in rows if r["section"] == f"budget {name}"}
-        assert set(LOOPS) <= set(budget), (name, sorted(budget))
+        assert set(LOOPS) <= set(budget), (name, sorted(budget), proc.stderr[-5000:])
         assert ("NMPC solve" in budget) == (name == "nmpc")
         cycle = budget["whole cycle"]
         assert cycle["baseline"] == "period 4 ms"
