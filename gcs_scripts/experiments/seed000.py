@@ -126,15 +126,17 @@ def _sitl_rows(rec, step_s: float) -> dict:
     held_deg = float(np.mean(pre)) if len(pre) else math.nan
     r = recovery(tw3, y3, held_deg, t_dist, ref_size=STEP_DEG)
     pre_err = held_deg - STEP_DEG
-    final_err = abs(STEP_DEG - float(np.mean(y3[tw3 > tw3[-1] - 1.0])))
+    end_deg = float(np.mean(y3[tw3 > tw3[-1] - 1.0]))
+    final_err = abs(STEP_DEG - end_deg)
+    left_deg = end_deg - held_deg        # what the torque still holds off, in the last second
     return {"step": c1, "change": c2,
             "dist": [fmt(pre_err, ".3f", "°"), fmt(r.peak_deviation, ".3f", "°"),
-                     fmt(r.recovery_time_s, ".2f"), fmt(final_err, ".3f", "°")],
+                     fmt(r.recovery_time_s, ".2f"), fmt(left_deg, ".3f", "°")],
             "metrics": {"final_deg": float(np.mean(y[tw > tw[-1] - 1.0])),
                         "overshoot_pct": m1.overshoot_pct, "rise_s": m1.rise_time_s,
                         "change_final_deg": float(np.mean(y2[tw2 > tw2[-1] - 1.0])),
                         "dist_peak_deg": r.peak_deviation,
-                        "dist_final_err_deg": final_err}}
+                        "dist_final_err_deg": final_err, "dist_left_deg": abs(left_deg)}}
 
 
 def _sitl_figure(sec: Section, traces, step_s: float, out_dir: str) -> None:
@@ -208,11 +210,12 @@ test segments). The same controller code is also run in process on the linear ch
         sec.table(f"A'. SITL flights: {TORQUE_DIST_NM} N·m pitch torque step {step_s:.0f} s "
                   "into a 10° hold (SIM_DIST_TY)",
                   ["controller", "held before − 10°", "peak deviation from it",
-                   "back within ±0.2° of it, s", "|error| at end", "seed"], dist_rows,
+                   "back within ±0.2° of it, s", "left at the end", "seed"], dist_rows,
                   note="\"Held before\" is the mean true pitch in the 0.5 s before the torque "
                        "step, minus the 10° target: the EKF's attitude error, which the "
-                       "controller cannot see. Deviation and recovery are measured from that "
-                       "level, so they are the torque's effect alone.")
+                       "controller cannot see. Deviation, recovery and what is left in the "
+                       "last second are measured from that level, so they are the torque's "
+                       "effect alone.")
         _sitl_figure(sec, traces, step_s, out_dir)
     # -- B, C: in process ---------------------------------------------------------------------
     sp10, sp8 = math.radians(STEP_DEG), math.radians(CHANGE_DEG)

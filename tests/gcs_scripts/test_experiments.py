@@ -61,8 +61,10 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
         assert s0[f"pitch_sitl_{ctrl}_final_deg"] == pytest.approx(10.0, abs=1.0), ctrl
         assert s0[f"pitch_sitl_{ctrl}_change_final_deg"] == pytest.approx(8.0, abs=1.0), ctrl
         assert s0[f"pitch_sitl_{ctrl}_rise_s"] < 1.0, ctrl
-    # The seed's robustness column: the composite rejects the torque step better than PID alone.
-    assert s0["pitch_sitl_composite_dist_final_err_deg"] < s0["pitch_sitl_pid_dist_final_err_deg"]
+    # The seed's robustness column: the composite rejects the torque step better than PID alone,
+    # whose slow I term leaves an offset (measured from the level held before the torque: the
+    # truth's own offset from 10° is the EKF's attitude error, different in every flight).
+    assert s0["pitch_sitl_composite_dist_left_deg"] < s0["pitch_sitl_pid_dist_left_deg"]
     # Seed 000 in process: the composite does not overshoot more than PID alone.
     assert s0["C_composite_overshoot_pct"] <= s0["C_pid_overshoot_pct"] + 1.0
     # Seed 001: released from the stand at 0.2 rad, it climbs 1 m and levels within seconds.
