@@ -358,7 +358,8 @@ class MissionExecutor:
             want = tuple(c * self._exit_mps for c in self._leg_dir)
         else:
             want = velocity_toward(pt.pos_ned_m, self._target, self._exit_mps, limits,
-                                   slow_down_m=self._turn_m if self._exit_mps > 0 else 0.0)
+                                   slow_down_m=self._turn_m if self._exit_mps > 0 else 0.0,
+                                   speed_mps=pt.speed_mps)
         pt.step(want, dt_s)
         if self.orbit is not None and self.phase == "orbit":
             self.orbit.track(pt.pos_ned_m)

@@ -107,7 +107,7 @@ class Navigator:
         p, pt, hold = self.params, self._brake, self.hold_ned_m
         limits = MotionLimits(max(p.cruise_speed_mps, pt.speed_mps), p.auto_up_mps,
                               p.auto_down_mps, p.acc_hor_mps2, p.jerk_auto_mps3)
-        pt.step(velocity_toward(pt.pos_ned_m, hold, 0.0, limits), dt_s)
+        pt.step(velocity_toward(pt.pos_ned_m, hold, 0.0, limits, speed_mps=pt.speed_mps), dt_s)
         if arrived(pt, hold):
             self._brake = None
             return TrajectorySetpoint(pos_ned_m=hold, vel_ned_mps=(0.0, 0.0, 0.0),

@@ -68,11 +68,18 @@ ARRIVED_MPS = 0.05
 
 
 def velocity_toward(pos_ned_m, target_ned_m, exit_speed_mps: float, limits: MotionLimits,
-                    slow_down_m: float = 0.0) -> tuple[float, float, float]:
+                    slow_down_m: float = 0.0, speed_mps: float = 0.0) -> tuple[float, float, float]:
     """The velocity a smooth setpoint at ``pos`` wants in order to reach ``target`` at
     ``exit_speed`` (0 = stop there): straight at it, at the speed limits of its direction,
     braking (jerk-limited) so that it is down to the exit speed ``slow_down_m`` before the
-    target (the turn of a pass-through waypoint starts there)."""
+    target (the turn of a pass-through waypoint starts there).
+
+    ``speed_mps``, the setpoint's present speed, makes it brake as if it were A/(2J) seconds
+    further on: the braking law assumes the deceleration starts at once, while the point needs
+    A/J to ramp up to it. Without that lead it fell behind the law, reached zero speed with
+    its deceleration still on and turned back before the stop (0.26 m at MPC_ACC_HOR 3,
+    MPC_JERK_AUTO 4; 17 m at 8 and 4 from 15 m/s); with it, no case of a grid of limits,
+    speeds and distances turns back or overshoots."""
     to = [t - p for p, t in zip(pos_ned_m, target_ned_m)]
     d = math.sqrt(sum(c * c for c in to))
     if d < 1e-9:
@@ -80,8 +87,9 @@ def velocity_toward(pos_ned_m, target_ned_m, exit_speed_mps: float, limits: Moti
     u = [c / d for c in to]
     cap = speed_limit_along(u, limits.xy_speed_mps, limits.up_speed_mps, limits.down_speed_mps)
     exit_mps = min(max(exit_speed_mps, 0.0), cap)
-    speed = min(cap, stop_speed_mps(max(d - slow_down_m, 0.0), exit_mps, limits.acc_mps2,
-                                    limits.jerk_mps3))
+    lead_m = max(speed_mps, 0.0) * limits.acc_mps2 / (2.0 * limits.jerk_mps3)
+    speed = min(cap, stop_speed_mps(max(d - slow_down_m - lead_m, 0.0), exit_mps,
+                                    limits.acc_mps2, limits.jerk_mps3))
     if exit_mps <= 0.0:
         speed = min(speed, d / FINAL_APPROACH_TAU_S)
     return tuple(c * speed for c in u)

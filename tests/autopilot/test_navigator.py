@@ -72,9 +72,7 @@ def test_braking_distance_is_px4s_estimate():
 
 def test_hold_entered_at_speed_brakes_into_the_stop_ahead_without_flying_back():
     """Holding the entry point would fly back the whole braking distance (7.2 m here). The
-    jerk-limited setpoint brakes into the stop ahead instead; it does still turn back a
-    little just before it (0.26 m at these limits, as at every mission stop: its velocity
-    law lags the braking curve and it overshoots zero speed), which this bounds."""
+    jerk-limited setpoint brakes into the stop ahead instead, and never turns back."""
     p = NavigationParams(acc_hor_mps2=3.0, jerk_auto_mps3=4.0)
     nav = Navigator(p)
     # 5 m/s on a course of 30° east of north (3, 4 m/s: course atan2(e, n)).
@@ -95,11 +93,7 @@ def test_hold_entered_at_speed_brakes_into_the_stop_ahead_without_flying_back():
         assert sp.yaw_rad == pytest.approx(0.3)
     assert sp.pos_ned_m == pytest.approx(expected) and sp.vel_ned_mps == (0.0, 0.0, 0.0)
     assert max(along) <= d + 0.05                 # no overshoot of the stop
-    furthest, back = 0.0, 0.0
-    for x in along:
-        furthest = max(furthest, x)
-        back = max(back, furthest - x)
-    assert back < 0.3
+    assert all(b >= a - 1e-6 for a, b in zip(along, along[1:]))   # never back
     assert max(speeds) <= 5.0 + 1e-9 and max(accs) <= 3.0 + 1e-9
     assert next(i for i, v in enumerate(speeds) if v < 0.05) * 0.004 < 6.0
 

@@ -47,3 +47,29 @@ def test_velocity_toward_by_hand():
     v = velocity_toward((0, 0, -5), (30, 40, -5), 0.0, lim)
     assert v == pytest.approx((3.0, 4.0, 0.0))
     assert velocity_toward((1, 2, 3), (1, 2, 3), 0.0, lim) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("acc, jerk, cruise, v0, dist", [
+    (3.0, 4.0, 5.0, 0.0, 20.0),      # PX4's defaults: turned back 0.26 m before the lead
+    (3.0, 4.0, 5.0, 5.0, 7.17),      # HOLD entered at 5 m/s: its braking distance
+    (8.0, 4.0, 15.0, 0.0, 60.0),     # a slow jerk for the acceleration: turned back 17 m
+    (5.0, 10.0, 10.0, 0.0, 20.0),
+    (15.0, 80.0, 15.0, 15.0, 20.0),
+    (0.5, 1.0, 2.0, 0.0, 1.0),
+])
+def test_a_jerk_limited_stop_never_turns_back_nor_passes_the_target(acc, jerk, cruise, v0,
+                                                                      dist):
+    from autopilot.jerk_limited import JerkLimitedPoint
+    from autopilot.trajectory import arrived
+    limits = MotionLimits(cruise, 3.0, 1.5, acc, jerk)
+    pt = JerkLimitedPoint((0.0, 0.0, 0.0), (v0, 0.0, 0.0), jerk, acc)
+    xs = []
+    for _ in range(int(60 / 0.004)):
+        want = velocity_toward(pt.pos_ned_m, (dist, 0.0, 0.0), 0.0, limits, speed_mps=pt.speed_mps)
+        pt.step(want, 0.004)
+        xs.append(pt.pos_ned_m[0])
+        if arrived(pt, (dist, 0.0, 0.0)):
+            break
+    assert arrived(pt, (dist, 0.0, 0.0))
+    assert all(b >= a - 1e-9 for a, b in zip(xs, xs[1:]))      # never back
+    assert max(xs) <= dist + 1e-6                               # never past
