@@ -78,8 +78,8 @@ def velocity_toward(pos_ned_m, target_ned_m, exit_speed_mps: float, limits: Moti
     further on: the braking law assumes the deceleration starts at once, while the point needs
     A/J to ramp up to it. Without that lead it fell behind the law, reached zero speed with
     its deceleration still on and turned back before the stop (0.26 m at MPC_ACC_HOR 3,
-    MPC_JERK_AUTO 4; 17 m at 8 and 4 from 15 m/s); with it, no case of a grid of limits,
-    speeds and distances turns back or overshoots."""
+    MPC_JERK_AUTO 4; 8.9 m back and 2.6 m past at 8 and 4 from 15 m/s); with it, no case of
+    a grid of limits, speeds and distances turns back or overshoots."""
     to = [t - p for p, t in zip(pos_ned_m, target_ned_m)]
     d = math.sqrt(sum(c * c for c in to))
     if d < 1e-9:

@@ -52,7 +52,7 @@ def test_velocity_toward_by_hand():
 @pytest.mark.parametrize("acc, jerk, cruise, v0, dist", [
     (3.0, 4.0, 5.0, 0.0, 20.0),      # PX4's defaults: turned back 0.26 m before the lead
     (3.0, 4.0, 5.0, 5.0, 7.17),      # HOLD entered at 5 m/s: its braking distance
-    (8.0, 4.0, 15.0, 0.0, 60.0),     # a slow jerk for the acceleration: turned back 17 m
+    (8.0, 4.0, 15.0, 0.0, 60.0),     # a slow jerk for the acceleration: 8.9 m back, 2.6 m past
     (5.0, 10.0, 10.0, 0.0, 20.0),
     (15.0, 80.0, 15.0, 15.0, 20.0),
     (0.5, 1.0, 2.0, 0.0, 1.0),
