@@ -68,7 +68,8 @@ ARRIVED_MPS = 0.05
 
 
 def velocity_toward(pos_ned_m, target_ned_m, exit_speed_mps: float, limits: MotionLimits,
-                    slow_down_m: float = 0.0, speed_mps: float = 0.0) -> tuple[float, float, float]:
+                    slow_down_m: float = 0.0,
+                    speed_mps: float = 0.0) -> tuple[float, float, float]:
     """The velocity a smooth setpoint at ``pos`` wants in order to reach ``target`` at
     ``exit_speed`` (0 = stop there): straight at it, at the speed limits of its direction,
     braking (jerk-limited) so that it is down to the exit speed ``slow_down_m`` before the

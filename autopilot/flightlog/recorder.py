@@ -3,9 +3,10 @@
 The calls the node makes (``datagram``, ``tick``, ``event``) only append a tuple to a bounded
 queue — no encoding, no I/O, no lock — so recording never blocks the control loop. When the
 queue is full the item is dropped and counted. In lockstep the node lets the writer catch up
-between ticks (``behind``, ``catch_up``) before the queue fills: the simulator waits for the answer, so
-the wait costs wall time only and the log stays whole at any speed factor. A background thread encodes (encode.py) and
-writes MCAP (mcap_file.py), closing a chunk at least every ``flush_period_s`` of wall time.
+between ticks (``behind``, ``catch_up``) before the queue fills: the simulator waits for the
+answer, so the wait costs wall time only and the log stays whole at any speed factor. A
+background thread encodes (encode.py) and writes MCAP (mcap_file.py), closing a chunk at
+least every ``flush_period_s`` of wall time.
 A write error (a full disk: ENOSPC) stops the file, never the vehicle: the recorder keeps an
 error the node turns into a STATUSTEXT (``take_error``), and tries again at the next file.
 
