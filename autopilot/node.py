@@ -624,16 +624,15 @@ class AutopilotNode:
                 self.controllers.select(0, state)
             if not acted and trig.action >= Action.HOLD:
                 acted = True
-                self._failsafe_action(trig.action)
-                if trig.name == "fence" and cmdr.mode == FlightMode.LOITER:
-                    # No braking on into the fence: hold where the breach was seen.
-                    self.navigator.hold_at(self.state)
+                self._failsafe_action(trig.action, brake=trig.name != "fence")
         if self.terminated and cmdr.armed and landed:
             cmdr.disarm(True, force=True, reason="flight termination")
         for text in cmdr.take_events():
             self.statustext(text)
 
-    def _failsafe_action(self, action: Action) -> None:
+    def _failsafe_action(self, action: Action, brake: bool = True) -> None:
+        """``brake`` False: a Hold stays where the failsafe struck instead of braking into a
+        stop ahead (a fence breach: braking on would carry the vehicle further out)."""
         cmdr = self.commander
         if action == Action.TERMINATE:
             self.terminated = True
@@ -646,9 +645,10 @@ class AutopilotNode:
         if cmdr.mode == mode:
             # Already in it (Hold flying a reposition, say): start it afresh from here.
             self.navigator.enter(mode, self.state)
-            return
-        if self.switch_mode(mode).result != Result.ACCEPTED:
+        elif self.switch_mode(mode).result != Result.ACCEPTED:
             self.switch_mode(FlightMode.LAND)   # PX4's fall-back: land where we are
+        if not brake and cmdr.mode == FlightMode.LOITER:
+            self.navigator.hold_at(self.state)
 
     def terminate_flight(self) -> Outcome:
         """MAV_CMD_DO_FLIGHTTERMINATION: motors off now, until the vehicle is restarted."""

@@ -147,13 +147,9 @@ class Recorder:
             q.append(item)
 
     @property
-    def backlog(self) -> int:
-        """Items queued and not yet written (cheap: the node checks it every loop pass)."""
-        return len(self._queue)
-
-    @property
     def behind(self) -> bool:
-        """The queue is past its catch-up mark (CATCH_UP_HIGH of its bound)."""
+        """The queue is past its catch-up mark (CATCH_UP_HIGH of its bound); cheap, the node
+        asks every loop pass."""
         return len(self._queue) > self._high_water
 
     def catch_up(self, low_water: int | None = None, timeout_s: float = 0.1) -> float:
@@ -563,7 +559,6 @@ class NullRecorder:
     active_path = None
     recording = False
     dropped = 0
-    backlog = 0
     behind = False
 
     def catch_up(self, *args, **kwargs) -> float:

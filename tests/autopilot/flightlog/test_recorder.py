@@ -168,11 +168,11 @@ def test_a_full_queue_drops_and_counts_instead_of_blocking(tmp_path, flight, clo
 def test_catch_up_brings_the_queue_down_to_the_low_water_mark(tmp_path, flight, clock):
     rec = _recorder(tmp_path, clock, queue_max=1000)
     flight.fly(rec, 0, 130, pump=False)         # 3 items a tick (+ the start): 391
-    assert rec.backlog > 390 and not rec.behind  # behind past 40 % of the bound
+    assert rec.status().queued > 390 and not rec.behind  # behind past 40 % of the bound
     flight.fly(rec, 130, 5, pump=False)
     assert rec.behind
     rec.catch_up(timeout_s=1.0)                  # down to 10 % of the bound
-    assert rec.backlog <= 100 and not rec.behind and rec.status().dropped == 0
+    assert rec.status().queued <= 100 and not rec.behind and rec.status().dropped == 0
     assert rec.status().written > 0
     rec.close()
 
@@ -181,7 +181,7 @@ def test_catch_up_on_the_writer_thread_waits_for_it(tmp_path, flight):
     rec = Recorder(str(tmp_path), 1, utc_clock=lambda: 1_796_000_000.0)   # its own thread
     flight.fly(rec, 0, 400, pump=False)
     waited_s = rec.catch_up(0, timeout_s=10.0)
-    assert rec.backlog == 0 and waited_s == rec.catch_up_s and waited_s < 10.0
+    assert rec.status().queued == 0 and waited_s == rec.catch_up_s and waited_s < 10.0
     rec.close()
 
 
