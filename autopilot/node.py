@@ -45,7 +45,7 @@ from autopilot.control.dmc import DmcParams
 from autopilot.control.nmpc import NmpcParams
 from autopilot.control.registry import (CONTROLLER_NAMES, ControllerRegistry,
                                         ControllerSelectParams)
-from autopilot.estimator import BaroSample, Ekf, EkfParams, GpsSample, ImuSample
+from autopilot.estimator import BaroSample, Ekf, EkfParams, GpsSample
 from autopilot.failsafe import Action, Failsafe, FailsafeInputs, FailsafeParams
 from autopilot.geofence import Geofence, zones_from_items
 from autopilot.motor_monitor import MotorMonitor
@@ -111,7 +111,7 @@ class AutopilotNode:
         self.cfg = cfg
         self.af = load_airframe(cfg.airframe)
         self.sysid = 1 + cfg.instance
-        self.cascade = CascadedPid(self.af)
+        self.cascade = CascadedPid(self.af, compiled=True)
         self.controllers = ControllerRegistry(self.cascade)
         c = self.cascade
         self.store = ParamStore({
@@ -357,7 +357,7 @@ class AutopilotNode:
         g = frame.gyro_frd_radps
         gyro = (g[0] - cal.x_off_radps, g[1] - cal.y_off_radps, g[2] - cal.z_off_radps)
         self._gyro_frd_radps = gyro
-        self.ekf.propagate_imu(ImuSample(t_s, frame.accel_frd_mps2, gyro), dt_s)
+        self.ekf.propagate_imu_values(t_s, frame.accel_frd_mps2, gyro, dt_s)
         perf = time.perf_counter
         t1 = perf()
         self.predict_perf.add(t1 - started)

@@ -86,6 +86,12 @@ class AttitudeControl:
     def status(self) -> AttitudeControlStatus:
         return self._status
 
+    def adopt(self, st: AttitudeControlStatus) -> None:
+        """Take the result of an ``update`` computed elsewhere (inner_loop_kernel) as this
+        object's own: a valid status with the normalised setpoint it used."""
+        self._q_sp_hold = st.q_sp_wxyz
+        self._status = st
+
     def update(self, q_wxyz, q_sp_wxyz, yawspeed_sp_radps: float = 0.0) -> AttitudeControlStatus:
         """Rate setpoint (FRD, rad/s) that turns attitude ``q_wxyz`` towards ``q_sp_wxyz``;
         ``yawspeed_sp_radps`` is a feed-forward about the NED z axis (NaN = none)."""

@@ -19,6 +19,7 @@ from quadsitl.paramspec import param
 
 from ._fmath import NAN, NAN3, quat4, yaw_from_quat
 from .attitude_control import AttitudeControl, AttitudeControlParams, AttitudeControlStatus
+from .inner_loop_kernel import InnerLoopKernel
 from .mixer import Mixer, MixerParams, MixerStatus
 from .position_control import PositionControl, PositionControlParams, PositionControlStatus
 from .rate_control import RateControl, RateControlParams, RateControlStatus
@@ -90,7 +91,12 @@ class CascadeGains:
 
 
 class CascadedPid:
-    def __init__(self, airframe: Airframe | None = None, gains: CascadeGains | None = None):
+    """``compiled``: run attitude, rate and mixer through the compiled kernel where it applies
+    (inner_loop_kernel; same results, ≈ 4× less time); the flight stack does, where a C
+    compiler is found."""
+
+    def __init__(self, airframe: Airframe | None = None, gains: CascadeGains | None = None,
+                 compiled: bool = False):
         af = airframe if airframe is not None else load_airframe()
         g = gains if gains is not None else CascadeGains()
         self.airframe = af
@@ -100,7 +106,13 @@ class CascadedPid:
         self.mixer = Mixer(af, g.mixer)
         self.params = g.cascade
         self._inertia = af.inertia_diag_kgm2
+        kernel = InnerLoopKernel(len(af.rotors), self._inertia) if compiled else None
+        self._kernel = kernel if kernel is not None and kernel.available else None
         self.reset()
+
+    @property
+    def compiled(self) -> bool:
+        return self._kernel is not None
 
     def reset(self) -> None:
         self.position.reset()
@@ -169,6 +181,21 @@ class CascadedPid:
         pst = self.position.status()
         ov = self.override
         thrust_n = pst.thrust_sp_n
+        kernel = self._kernel
+        if kernel is not None and armed and (ov is None or _isfinite(ov.q_sp_wxyz[0])):
+            if ov is None:
+                q_sp, yaw_ff = pst.q_sp_wxyz, self._yawspeed_sp
+            else:
+                q_sp, yaw_ff, thrust_n = ov.q_sp_wxyz, ov.rates_sp_frd_radps[2], ov.thrust_n
+            r = kernel.update(self.attitude, self.rate, self.mixer, quat4(state.q_wxyz),
+                              quat4(q_sp), yaw_ff, state.rates_frd_radps, dt_s, hold,
+                              float(thrust_n))
+            if r is not None:
+                ast, rst, torque, mst = r
+                st = self._status = CascadeStatus(mst.motor_cmd, armed, landed, pos_ran, pst,
+                                                  ast, rst, torque, mst)
+                return st
+            thrust_n = pst.thrust_sp_n
         if ov is None:
             ast = self.attitude.update(quat4(state.q_wxyz), pst.q_sp_wxyz, self._yawspeed_sp)
         else:

@@ -134,6 +134,10 @@ class Mixer:
     def status(self) -> MixerStatus:
         return self._status
 
+    def adopt(self, st: MixerStatus) -> None:
+        """Take the result of an ``update`` computed elsewhere (inner_loop_kernel)."""
+        self._status = st
+
     # -- PX4 desaturation primitives -------------------------------------------------------------
     def _gain(self, act, vec, thresh, hi):
         kmin = kmax = 0.0

@@ -112,6 +112,14 @@ class RateControl:
     def status(self) -> RateControlStatus:
         return self._status
 
+    def adopt(self, st: RateControlStatus, integ: list, rates: tuple) -> None:
+        """Take the result of an ``update`` computed elsewhere (inner_loop_kernel): its
+        status, integrator state and the rate sample it differentiated."""
+        self._int = integ
+        self._rate_prev = rates
+        self._acc = st.ang_acc_frd_radps2
+        self._status = st
+
     def update(self, rates_frd_radps, rates_sp_frd_radps, dt_s: float, landed: bool = False,
                sat_pos=_NO_SAT, sat_neg=_NO_SAT) -> RateControlStatus:
         """One step; ``sat_pos[i]`` / ``sat_neg[i]``: the allocator could not deliver more

@@ -81,15 +81,21 @@ _IDX_VEL = np.arange(VEL.start, VEL.stop)
 _IDX_ATT_BIASES = np.r_[ATT.start:ATT.stop, GBIAS.start:GBIAS.stop, ABIAS.start:ABIAS.stop]
 _LIN_VEL_POS = slice(LIN_VEL.start, LIN_POS.stop)   # [vel, pos] are adjacent in lin
 assert LIN_POS.start == LIN_VEL.stop
+_LIN_BIASES = slice(LIN_GBIAS.start, LIN_ABIAS.stop)   # [gyro bias, accel bias], adjacent
+assert LIN_ABIAS.start == LIN_GBIAS.stop
 
 
 def _combine(samples: list) -> tuple:
     """One EKF step from consecutive IMU samples: summed interval, mean rate and specific
-    force (delta angle and velocity over the interval; coning/sculling are negligible here)."""
-    dt = sum(s[1] for s in samples)
-    gyro = sum(s[2] * s[1] for s in samples) / dt
-    accel = sum(s[3] * s[1] for s in samples) / dt
-    return samples[-1][0], dt, gyro, accel, samples[-1][4]
+    force (delta angle and velocity over the interval; coning/sculling are negligible here).
+    Samples and result carry their vectors as float tuples."""
+    dt = gx = gy = gz = ax = ay = az = 0.0
+    for _, d, (g0, g1, g2), (a0, a1, a2), _ in samples:
+        dt += d
+        gx, gy, gz = gx + g0 * d, gy + g1 * d, gz + g2 * d
+        ax, ay, az = ax + a0 * d, ay + a1 * d, az + a2 * d
+    last = samples[-1]
+    return last[0], dt, (gx / dt, gy / dt, gz / dt), (ax / dt, ay / dt, az / dt), last[4]
 
 
 def _finite(*values: float) -> bool:
@@ -169,7 +175,7 @@ class Ekf:
         self._time_s: float | None = None        # newest IMU sample
         self._ekf_time_s: float | None = None    # the EKF state's time (fusion horizon)
         self._last_out_index = -1
-        self._last_rate_frd_radps = np.zeros(3)
+        self._last_rate_frd_radps = (0.0, 0.0, 0.0)
         self._q = np.array([1.0, 0.0, 0.0, 0.0])
         self._lin[:] = 0.0
         self._cov.reset(np.zeros(N_ERR))
@@ -228,8 +234,13 @@ class Ekf:
         for the controllers. The filter's own step at the fusion horizon waits for
         ``run_delayed`` (as PX4 runs its EKF apart from the rate loop). False if the sample
         was rejected or consumed by the initial alignment."""
-        a, g, t = sample.accel_frd_mps2, sample.gyro_frd_radps, sample.time_s
-        al, gl = a.tolist(), g.tolist()
+        return self.propagate_imu_values(sample.time_s, sample.accel_frd_mps2.tolist(),
+                                         sample.gyro_frd_radps.tolist(), dt_s)
+
+    def propagate_imu_values(self, t: float, al: list, gl: list, dt_s: float) -> bool:
+        """``propagate_imu`` of an IMU sample given as its time and specific force and rate
+        as 3 floats each (lists or tuples): the 250 Hz caller's path, without building and
+        copying an ImuSample."""
         if (not _finite(t, dt_s, *al, *gl) or not 0.0 < dt_s <= MAX_IMU_DT_S
                 or (self._time_s is not None and t <= self._time_s)
                 or max(map(abs, gl)) > MAX_RATE_RADPS or max(map(abs, al)) > MAX_ACCEL_MPS2):
@@ -237,18 +248,18 @@ class Ekf:
             return False
         if not self._aligned:
             self._time_s = t
-            self._aligner.add_imu(a, g, dt_s)
+            self._aligner.add_imu(np.array(al, dtype=float), np.array(gl, dtype=float), dt_s)
             if self._aligner.ready:
                 self._align()
             return False
         if self._ekf_time_s is None:  # first sample after an explicit reset
             self._ekf_time_s = t - dt_s
         self._time_s = t
-        lin = self._lin
-        rate = g - lin[LIN_GBIAS]
+        gb0, gb1, gb2, ab0, ab1, ab2 = self._lin[_LIN_BIASES].tolist()
+        rate = (gl[0] - gb0, gl[1] - gb1, gl[2] - gb2)
         self._last_rate_frd_radps = rate
-        index = self._out.propagate(rate, a - lin[LIN_ABIAS], dt_s)
-        self._imu_fifo.append((t, dt_s, g, a, index))
+        index = self._out.propagate(rate, (al[0] - ab0, al[1] - ab1, al[2] - ab2), dt_s)
+        self._imu_fifo.append((t, dt_s, gl, al, index))
         return True
 
     def run_delayed(self) -> None:
@@ -268,11 +279,14 @@ class Ekf:
             else:
                 self._ekf_step(*_combine([fifo.popleft() for _ in range(n)]))
 
-    def _ekf_step(self, t: float, dt_s: float, gyro: np.ndarray, accel: np.ndarray,
-                  index: int) -> None:
+    def _ekf_step(self, t: float, dt_s: float, gyro, accel, index: int) -> None:
         lin = self._lin
-        self._q, lin[_LIN_VEL_POS], dcm, force_ned = strapdown_step(
-            self._q, lin[_LIN_VEL_POS], gyro - lin[LIN_GBIAS], accel - lin[LIN_ABIAS], dt_s)
+        v = lin[:_LIN_BIASES.stop].tolist()
+        gb0, gb1, gb2, ab0, ab1, ab2 = v[_LIN_BIASES]
+        q, lin[_LIN_VEL_POS], dcm, force_ned = strapdown_step(
+            self._q.tolist(), v[_LIN_VEL_POS], (gyro[0] - gb0, gyro[1] - gb1, gyro[2] - gb2),
+            (accel[0] - ab0, accel[1] - ab1, accel[2] - ab2), dt_s)
+        self._q = np.array(q)
         self._cov.predict(dcm, force_ned, dt_s)
         self._ekf_time_s = t
         self._last_out_index = index
@@ -507,7 +521,7 @@ class Ekf:
             pos_ned_m=out.pos_ned_m.copy(),
             vel_ned_mps=out.vel_ned_mps.copy(),
             q_wxyz=out.q.copy(),
-            rates_frd_radps=self._last_rate_frd_radps.copy(),
+            rates_frd_radps=np.array(self._last_rate_frd_radps),
             accel_bias_frd_mps2=lin[LIN_ABIAS].copy(),
             gyro_bias_frd_radps=lin[LIN_GBIAS].copy(),
             baro_bias_m=float(lin[LIN_BBIAS]),
@@ -519,9 +533,9 @@ class Ekf:
     def control_state(self) -> tuple[tuple, tuple, tuple, tuple]:
         """(pos_ned_m, vel_ned_mps, q_wxyz, rates_frd_radps) of ``output()`` as tuples: what
         the controllers read at every IMU sample, without building the whole output."""
-        vp = self._out.vel_pos.tolist()
-        return (tuple(vp[3:]), tuple(vp[:3]), tuple(self._out.q.tolist()),
-                tuple(self._last_rate_frd_radps.tolist()))
+        vp = self._out.vel_pos_t
+        return (vp[3:], vp[:3], self._out.q_t,
+                self._last_rate_frd_radps)
 
     def ekf_state(self) -> tuple[float | None, np.ndarray, np.ndarray]:
         """(time, q_wxyz, [vel_ned, pos_ned, gyro_bias, accel_bias, baro_bias]) of the EKF at

@@ -20,7 +20,8 @@ _INTEGRAL_SHARE = 0.1
 
 
 class OutputPredictor:
-    """State: attitude ``q`` and ``vel_pos`` = [vel_ned_mps (3), pos_ned_m (3)]."""
+    """State: attitude ``q`` and ``vel_pos`` = [vel_ned_mps (3), pos_ned_m (3)], held as float
+    tuples (``q_t``, ``vel_pos_t``): it steps at every IMU sample."""
 
     def __init__(self, capacity: int = 64):
         self._alloc(capacity)
@@ -32,32 +33,42 @@ class OutputPredictor:
         self._vp_hist = np.zeros((capacity, 6))
 
     @property
+    def q(self) -> np.ndarray:
+        return np.array(self.q_t)
+
+    @property
+    def vel_pos(self) -> np.ndarray:
+        return np.array(self.vel_pos_t)
+
+    @property
     def vel_ned_mps(self) -> np.ndarray:
-        return self.vel_pos[:3]
+        return np.array(self.vel_pos_t[:3])
 
     @property
     def pos_ned_m(self) -> np.ndarray:
-        return self.vel_pos[3:]
+        return np.array(self.vel_pos_t[3:])
 
     def reset(self, q: np.ndarray, vel_pos_ned: np.ndarray) -> None:
-        self.q = np.array(q, dtype=float)
-        self.vel_pos = np.array(vel_pos_ned, dtype=float)
-        self._rate_corr_radps = np.zeros(3)
+        self.q_t = tuple(np.asarray(q, dtype=float).tolist())
+        self.vel_pos_t = tuple(np.asarray(vel_pos_ned, dtype=float).tolist())
+        self._rate_corr_radps = (0.0, 0.0, 0.0)
         self._err_integral = np.zeros(6)
         self._gain_key = None
         self._n_pushed = 0
         self._n_consumed = 0
 
-    def propagate(self, rate_frd_radps: np.ndarray, accel_frd_mps2: np.ndarray,
-                  dt_s: float) -> int:
-        """Integrate one bias-corrected IMU sample; returns its index for ``correct``."""
+    def propagate(self, rate_frd_radps, accel_frd_mps2, dt_s: float) -> int:
+        """Integrate one bias-corrected IMU sample (float 3-tuples); returns its index for
+        ``correct``."""
         if self._n_pushed - self._n_consumed >= self._cap:
             self._grow()
-        self.q, self.vel_pos, _, _ = strapdown_step(
-            self.q, self.vel_pos, rate_frd_radps + self._rate_corr_radps, accel_frd_mps2, dt_s)
+        r0, r1, r2 = rate_frd_radps
+        c0, c1, c2 = self._rate_corr_radps
+        self.q_t, self.vel_pos_t, _, _ = strapdown_step(
+            self.q_t, self.vel_pos_t, (r0 + c0, r1 + c1, r2 + c2), accel_frd_mps2, dt_s)
         slot = self._n_pushed % self._cap
-        self._q_hist[slot] = self.q.tolist()
-        self._vp_hist[slot] = self.vel_pos
+        self._q_hist[slot] = self.q_t
+        self._vp_hist[slot] = self.vel_pos_t
         self._n_pushed += 1
         return self._n_pushed - 1
 
@@ -67,8 +78,8 @@ class OutputPredictor:
         self._n_consumed = index + 1
         if index == self._n_pushed - 1:
             # The EKF is not behind (no delayed sensor): nothing to predict, take it as is.
-            self.q, self.vel_pos = q_ekf.copy(), vel_pos_ekf.copy()
-            self._rate_corr_radps[:] = 0.0
+            self.q_t, self.vel_pos_t = tuple(q_ekf.tolist()), tuple(vel_pos_ekf.tolist())
+            self._rate_corr_radps = (0.0, 0.0, 0.0)
             return
         slot = index % self._cap
         # Body-frame rotation taking the predictor's past attitude onto the EKF's.
@@ -76,7 +87,7 @@ class OutputPredictor:
         rx, ry, rz = fastquat.log(fastquat.mul((w, -x, -y, -z), q_ekf.tolist()))
         # A gain of ½·dt/horizon closes half the error per horizon: fast, yet damped (PX4).
         k = 0.5 / max(horizon_s, dt_s)
-        self._rate_corr_radps = np.array((rx * k, ry * k, rz * k))
+        self._rate_corr_radps = (rx * k, ry * k, rz * k)
 
         key = (dt_s, vel_tau_s, pos_tau_s)
         if key != self._gain_key:
@@ -92,11 +103,11 @@ class OutputPredictor:
     def shift(self, dvel_pos_ned: np.ndarray) -> None:
         """Move the current state and its history by the same amount (EKF resets, corrections)."""
         self._vp_hist += dvel_pos_ned
-        self.vel_pos = self.vel_pos + dvel_pos_ned
+        self.vel_pos_t = tuple((np.array(self.vel_pos_t) + dvel_pos_ned).tolist())
 
     def rotate(self, dq_ned) -> None:
         """Turn the attitude and its history by the NED-frame rotation ``dq_ned`` (yaw reset)."""
-        self.q = np.array(fastquat.normalized(fastquat.mul(dq_ned, self.q.tolist())))
+        self.q_t = fastquat.normalized(fastquat.mul(dq_ned, self.q_t))
         self._q_hist = [fastquat.mul(dq_ned, q) for q in self._q_hist]
 
     def _grow(self) -> None:
