@@ -135,7 +135,7 @@ class AutopilotNode:
         for name, value in (cfg.params or {}).items():
             self.store.set(name, value)
         self.params = ParamProtocol(self.store, self._param_changed)
-        self.ekf = Ekf(self.store.ekf)
+        self.ekf = Ekf(self.store.ekf, compiled=True)
         self.commander = Commander(self.store.commander)
         self.land_detector = LandDetector(self.store.land)
         self.navigator = Navigator(self.store.nav)

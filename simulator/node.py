@@ -35,7 +35,7 @@ from simulator.dynamics import (IU_CMD, IU_EFF, IU_FORCE, IU_TORQUE, IU_WIND, IX
                                 IX_RATE, IX_ROTOR, IX_VEL, N_STATE, Stepper,
                                 derivative_function, resting_state)
 from simulator.environment import Environment
-from quadsitl.mavlink_fast import HIL_SENSOR
+from quadsitl.mavlink_fast import HIL_GPS, HIL_SENSOR, HIL_STATE_QUATERNION
 from quadsitl.mavlink_udp import MavlinkUdp, parse_endpoint
 from quadsitl.perf import PerfSamples
 from simulator.pacer import Pacer
@@ -168,8 +168,6 @@ class SimulatorNode:
     # ---- sensors out -------------------------------------------------------------------
     def _send_sensors(self) -> None:
         x = self.stepper.x
-        q = x[IX_QUAT]
-        dcm = dcm_from_quat(q)
         accel, gyro = self.imu.sample(self.stepper.specific_force_frd, x[IX_RATE], self.dt_s)
         # Compass and barometer at their own rates, as real ones (and PX4's Gazebo models):
         # between their samples HIL_SENSOR repeats the last values with their bits clear.
@@ -178,7 +176,7 @@ class SimulatorNode:
         if t_us >= self._next_mag_us:
             self._next_mag_us = _next_due(self._next_mag_us,
                                           int(round(1e6 / self.store.mag.rate_hz)), t_us)
-            mag = self.mag.sample(dcm)
+            mag = self.mag.sample(dcm_from_quat(x[IX_QUAT]))
             if mag is not None:
                 self._last_mag = mag
                 fields |= FIELDS_MAG
@@ -202,11 +200,11 @@ class SimulatorNode:
         # has the tick's GPS, ground truth and battery already in hand.
         fix = self.gps.update(self.t_us, x[IX_POS], x[IX_VEL])
         if fix is not None:
-            self.hil.queue(self._gps_message(fix))
+            self.hil.queue_fast(HIL_GPS, *self._gps_values(fix))
         if self._hil_state_interval_us > 0 and self.t_us >= self._next_state_us:
             self._next_state_us = _next_due(self._next_state_us, self._hil_state_interval_us,
                                             self.t_us)
-            self.hil.queue(self._state_message())
+            self.hil.queue_fast(HIL_STATE_QUATERNION, *self._state_values())
         if self.t_us >= self._next_battery_us:
             self._next_battery_us = _next_due(self._next_battery_us,
                                               int(1e6 / self.cfg.battery_rate_hz), self.t_us)
@@ -214,24 +212,25 @@ class SimulatorNode:
         self.hil.queue_fast(HIL_SENSOR, *sensor)
         self.hil.flush()
 
-    def _gps_message(self, fix) -> mavlink2.MAVLink_hil_gps_message:
+    # HIL_GPS and HIL_STATE_QUATERNION go out by the struct-level codec (quadsitl.mavlink_fast,
+    # byte-identical to pymavlink's): their field values in pymavlink's constructor order.
+    def _gps_values(self, fix) -> tuple:
         vn, ve, vd = fix.vel_ned_mps
         ground = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
-        return mavlink2.MAVLink_hil_gps_message(
+        return (
             self.t_us, fix.fix_type, int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)),
             int(round(fix.alt_amsl_m * 1000)), _u16(fix.h_acc_m * 100), _u16(fix.v_acc_m * 100),
             _u16(ground * 100), _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog,
             fix.satellites, 0, 0)
 
-    def _state_message(self) -> mavlink2.MAVLink_hil_state_quaternion_message:
+    def _state_values(self) -> tuple:
         x = self.stepper.x
         lat, lon, alt = self.ltp.geodetic_from_ned(float(x[0]), float(x[1]), float(x[2]))
         wind = self.stepper.u[IU_WIND]
-        dcm = dcm_from_quat(x[IX_QUAT])
         airspeed = float(np.linalg.norm(x[IX_VEL] - wind))
         sf_mg = self.stepper.specific_force_frd * (1000.0 / 9.80665)
-        return mavlink2.MAVLink_hil_state_quaternion_message(
+        return (
             self.t_us, [float(v) for v in x[IX_QUAT]], float(x[10]), float(x[11]), float(x[12]),
             int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             _i16(x[3] * 100), _i16(x[4] * 100), _i16(x[5] * 100),

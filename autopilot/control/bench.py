@@ -1,6 +1,6 @@
 """Cost of one cascade update: ``python -m autopilot.control.bench [--n N]``.
 
-Feeds CascadedPid a closed-loop-like stream (hover with noisy estimates, then a 5 m step that
+Feeds CascadedPid (Python, and with the compiled inner loop) a closed-loop-like stream (hover with noisy estimates, then a 5 m step that
 saturates velocity, tilt and mixer, with NaN samples sprinkled in) and prints per-update
 timings, plus each stage alone. Inputs are prepared in advance so only the controller is timed.
 """
@@ -41,10 +41,12 @@ def _inputs(n: int, numpy_inputs: bool):
     return states, sps
 
 
-def bench_cascade(n: int = 20000, numpy_inputs: bool = False) -> dict[str, float]:
-    """Per-update timings in µs of CascadedPid.update over ``n`` prepared samples."""
+def bench_cascade(n: int = 20000, numpy_inputs: bool = False,
+                  compiled: bool = False) -> dict[str, float]:
+    """Per-update timings in µs of CascadedPid.update over ``n`` prepared samples;
+    ``compiled``: with the inner-loop kernel (inner_loop_kernel.py), as the flight stack."""
     af = load_airframe()
-    c = CascadedPid(af)
+    c = CascadedPid(af, compiled=compiled)
     states, sps = _inputs(n, numpy_inputs)
     upd = c.update
     for s, sp in zip(states[:500], sps[:500]):   # warm-up
@@ -96,11 +98,16 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=20000)
     args = ap.parse_args(argv)
-    for label, np_in in (("tuple inputs", False), ("numpy inputs", True)):
-        r = bench_cascade(args.n, np_in)
+    means = {}
+    for label, np_in, compiled in (("tuple inputs", False, False), ("numpy inputs", True, False),
+                                   ("tuple inputs, compiled inner loop", False, True)):
+        r = bench_cascade(args.n, np_in, compiled)
+        means[label] = r["mean_us"]
         print(f"CascadedPid.update ({label}, n={args.n}): mean {r['mean_us']:.1f} µs, "
               f"median {r['median_us']:.1f}, p99 {r['p99_us']:.1f}, max {r['max_us']:.1f} "
               f"(loop incl. timer overhead {r['loop_mean_us']:.1f} µs)")
+    print(f"compiled inner loop / Python: "
+          f"{means['tuple inputs, compiled inner loop'] / means['tuple inputs']:.2f}× the time")
     s = bench_stages(args.n)
     print("stages alone (mean µs): " + ", ".join(f"{k} {v:.1f}" for k, v in s.items()))
     print(f"real-time factor of the controller alone at 250 Hz: "

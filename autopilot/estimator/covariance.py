@@ -1,11 +1,16 @@
 """The error-state covariance: its prediction through one IMU interval and Kalman updates.
 
-Every buffer is allocated once; the 250 Hz prediction writes into them in place.
+Every buffer is allocated once; the prediction writes into them in place. ``compiled``: the
+prediction (F P Fᵀ + Q, 16×16, at every EKF step) runs as one C function built by casadi
+(quadsitl.compiled_kernel) instead of numpy's matmuls: in flight those cost ≈ 25 µs a step,
+called from Python on small matrices. numpy's BLAS sums in another order, so the two agree
+to rounding (tests/autopilot/estimator/test_covariance_kernel.py).
 """
 from __future__ import annotations
 
 import math
 
+import casadi as ca
 import numpy as np
 
 from autopilot.estimator.state import ABIAS, ATT, BBIAS, GBIAS, N_ERR, POS, VEL
@@ -23,11 +28,43 @@ _IDX_POS_VEL = [(POS.start + i) * N_ERR + (VEL.start + i) for i in range(3)]
 _F_STEP_IDX = np.array(_IDX_ATT_GBIAS + _IDX_VEL_ATT + _IDX_VEL_ABIAS + _IDX_POS_VEL)
 
 
+def _predict_function() -> ca.Function:
+    """(P, [R row-major, f_ned, dt], diag Q) → F P Fᵀ symmetrised + Q, F as in ``predict``.
+    P is symmetric, so casadi's column-major reading of numpy's row-major buffer is P itself."""
+    p = ca.SX.sym("P", N_ERR, N_ERR)
+    v = ca.SX.sym("v", 13)
+    q = ca.SX.sym("q", N_ERR)
+    r, (fn, fe, fd), dt = ca.reshape(v[0:9], 3, 3).T, (v[9], v[10], v[11]), v[12]
+    f = ca.SX.eye(N_ERR)
+    f[ATT, GBIAS] = -dt * r
+    f[VEL, ATT] = ca.vertcat(ca.horzcat(0.0, fd * dt, -fe * dt),
+                             ca.horzcat(-fd * dt, 0.0, fn * dt),
+                             ca.horzcat(fe * dt, -fn * dt, 0.0))
+    f[VEL, ABIAS] = -dt * r
+    for i in range(3):
+        f[POS.start + i, VEL.start + i] = dt
+    pn = ca.mtimes(ca.mtimes(f, p), f.T)
+    pn = 0.5 * (pn + pn.T) + ca.diag(q)
+    return ca.Function("ekf_cov_predict", [p, v, q], [pn])
+
+
+_compiled_predict = None
+
+
+def compiled_predict() -> ca.Function | None:
+    """The prediction compiled once per process (None without a C compiler)."""
+    global _compiled_predict
+    if _compiled_predict is None:
+        from quadsitl.compiled_kernel import compile_function
+        _compiled_predict = compile_function(_predict_function()) or False
+    return _compiled_predict or None
+
+
 class ErrorCovariance:
     """P of the 16-state error vector (layout in autopilot.estimator.state)."""
 
     def __init__(self, gyro_noise_radps: float, accel_noise_mps2: float, gyro_bias_nsd: float,
-                 accel_bias_nsd: float, baro_bias_nsd: float):
+                 accel_bias_nsd: float, baro_bias_nsd: float, compiled: bool = False):
         self._sig = (gyro_noise_radps, accel_noise_mps2, gyro_bias_nsd, accel_bias_nsd,
                      baro_bias_nsd)
         self.P = np.zeros((N_ERR, N_ERR))
@@ -37,6 +74,15 @@ class ErrorCovariance:
         self._P_diag = self.P.reshape(-1)[:: N_ERR + 1]  # writable view of the diagonal
         self._q_diag = np.zeros(N_ERR)
         self._q_dt = -1.0
+        fn = compiled_predict() if compiled else None
+        self.compiled = fn is not None
+        if fn is not None:
+            self._v = np.zeros(13)
+            self._buf, self._eval = fn.buffer()
+            self._buf.set_arg(0, memoryview(self.P.reshape(-1)))
+            self._buf.set_arg(1, memoryview(self._v))
+            self._buf.set_arg(2, memoryview(self._q_diag))
+            self._buf.set_res(0, memoryview(self._tmp.reshape(-1)))
 
     def reset(self, variances: np.ndarray) -> None:
         self.P[...] = 0.0
@@ -69,6 +115,12 @@ class ErrorCovariance:
         Continuous-time error dynamics (first-order discretisation, F = I + A·dt):
             δθ' = −R δb_g      δv' = −[R f]× δθ − R δb_a      δp' = δv
         """
+        if self.compiled:
+            self._process_noise(dt_s)
+            self._v[:] = (*dcm[0], *dcm[1], *dcm[2], *force_ned, dt_s)
+            self._eval()
+            self.P[...] = self._tmp
+            return
         m = -dt_s
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = dcm
         fn, fe, fd = force_ned

@@ -110,8 +110,9 @@ class Ekf:
     ``reset()`` (PX4 likewise needs a reboot for its delays).
     """
 
-    def __init__(self, params: EkfParams | None = None):
+    def __init__(self, params: EkfParams | None = None, compiled: bool = False):
         self._params = params if params is not None else EkfParams()
+        self._compiled = compiled   # the covariance prediction in C (covariance.py)
         self._earth_field_ned_gauss: np.ndarray | None = None
         self._declination_rad = math.radians(self._params.mag_decl_deg)
         # Dip of the field, for the heading Jacobian: from set_earth_field(), else measured at
@@ -151,10 +152,9 @@ class Ekf:
     def declination_rad(self) -> float:
         return self._declination_rad
 
-    @staticmethod
-    def _make_covariance(p: EkfParams) -> ErrorCovariance:
+    def _make_covariance(self, p: EkfParams) -> ErrorCovariance:
         return ErrorCovariance(p.gyro_noise_radps, p.accel_noise_mps2, p.gyro_bias_nsd,
-                               p.accel_bias_nsd, p.baro_bias_nsd)
+                               p.accel_bias_nsd, p.baro_bias_nsd, compiled=self._compiled)
 
     # ------------------------------------------------------------------ reset / alignment
     def reset(self, q_wxyz=None, pos_ned_m=None, vel_ned_mps=None,

@@ -44,6 +44,18 @@ def test_actuator_controls_with_array_match_pymavlink():
     assert ours == theirs
 
 
+@pytest.mark.parametrize("codec, cls, values", [
+    (fast.HIL_GPS, mavlink2.MAVLink_hil_gps_message,   # the simulator's fix, extensions zero
+     (5_000_000, 3, 473_977_420, 85_455_940, 488_120, 70, 120, 153, -140, 55, -3, 15_860, 12,
+      0, 0)),
+    (fast.HIL_STATE_QUATERNION, mavlink2.MAVLink_hil_state_quaternion_message,
+     (5_004_000, [0.99, 0.01, -0.02, 0.1], 0.01, -0.02, 0.3, 473_977_420, 85_455_940, 498_120,
+      -140, 55, -3, 151, 151, 12, -8, -1002)),
+])
+def test_the_simulators_gps_and_truth_frames_are_byte_identical_to_pymavlink(codec, cls, values):
+    assert codec.frame(9, 1, 1, *values) == pymavlink_frame(cls(*values), 9)
+
+
 def test_trailing_zero_fields_are_cut_from_the_payload_as_mavlink2_requires():
     values = SENSOR[:12] + (0.0, 0.0, 0, 0)   # diff_pressure … id all zero: the wire tail
     ours = fast.HIL_SENSOR.frame(5, 1, 1, *values)
