@@ -50,15 +50,15 @@ def stop_speed_mps(distance_m: float, final_speed_mps: float, acc_mps2: float,
     v0 = 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
     if v0 - vf >= b:
         return v0
-    # Short braking: solve the monotonic d(v0) by bisection (converges to < 1 µm/s).
-    lo, hi = vf, vf + b
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if _brake_distance_m(mid, vf, a, j) > distance_m:
-            hi = mid
-        else:
-            lo = mid
-    return lo
+    # Short braking (a triangle of jerk): with x = √((v0 − vf)/j) the distance is
+    # d = (v0 + vf)·x = j·x³ + 2·vf·x, a cubic with one real root (Cardano, in the form
+    # without cancellation: x = A − P/(3A)), polished by one Newton step.
+    p_ = 2.0 * vf / j
+    q_half = 0.5 * distance_m / j
+    big = (q_half + math.sqrt(q_half * q_half + (p_ / 3.0) ** 3)) ** (1.0 / 3.0)
+    x = big - p_ / (3.0 * big)
+    x -= (j * x * x * x + 2.0 * vf * x - distance_m) / (3.0 * j * x * x + 2.0 * vf)
+    return min(vf + j * x * x, vf + b)
 
 
 def corner_speed_mps(dir_in, dir_out, acc_mps2: float, radius_m: float) -> float:
@@ -124,41 +124,51 @@ class JerkLimitedPoint:
         return _norm(self.vel_ned_mps)
 
     def step(self, vel_target_ned_mps, dt_s: float) -> None:
+        # Written out per axis (the outer loop runs it at 125 Hz; 3-element comprehensions
+        # cost more than the arithmetic), in the order of operations of the vector form.
         if dt_s <= 0.0:
             return
+        sqrt = math.sqrt
         j_max, a_max = self.jerk_mps3, self.acc_mps2
-        v, a = self.vel_ned_mps, self.acc_ned_mps2
-        target = tuple(float(c) for c in vel_target_ned_mps)
+        v0, v1, v2 = self.vel_ned_mps
+        a0, a1, a2 = self.acc_ned_mps2
+        t0, t1, t2 = (float(c) for c in vel_target_ned_mps)
         # Feed-forward: how fast the wanted velocity itself moves (a braking curve, a turn),
         # so the point rides the curve instead of trailing it by a²/J.
         last = self._last_target
-        self._last_target = target
-        a_ff = [0.0, 0.0, 0.0] if last is None else [(t - p) / dt_s for t, p in zip(target, last)]
-        ff_n = _norm(a_ff)
+        self._last_target = (t0, t1, t2)
+        if last is None:
+            f0 = f1 = f2 = 0.0
+        else:
+            f0, f1, f2 = (t0 - last[0]) / dt_s, (t1 - last[1]) / dt_s, (t2 - last[2]) / dt_s
+        ff_n = sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         if ff_n > a_max:
-            a_ff = [c * a_max / ff_n for c in a_ff]
-        e = [t - x for t, x in zip(target, v)]
-        e_n = _norm(e)
+            f0, f1, f2 = f0 * a_max / ff_n, f1 * a_max / ff_n, f2 * a_max / ff_n
+        e0, e1, e2 = t0 - v0, t1 - v1, t2 - v2
+        e_n = sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         tau_s = max(4.0 * dt_s, 0.05)
-        a_want = list(a_ff)
+        w0, w1, w2 = f0, f1, f2
         if e_n > 1e-12:
-            a_mag = min(a_max, math.sqrt(j_max * e_n), e_n / tau_s)
-            a_want = [f + c / e_n * a_mag for f, c in zip(a_ff, e)]
-        w_n = _norm(a_want)
+            a_mag = min(a_max, sqrt(j_max * e_n), e_n / tau_s)
+            w0, w1, w2 = f0 + e0 / e_n * a_mag, f1 + e1 / e_n * a_mag, f2 + e2 / e_n * a_mag
+        w_n = sqrt(w0 * w0 + w1 * w1 + w2 * w2)
         if w_n > a_max:
-            a_want = [c * a_max / w_n for c in a_want]
-        da = [w - x for w, x in zip(a_want, a)]
-        da_n = _norm(da)
+            w0, w1, w2 = w0 * a_max / w_n, w1 * a_max / w_n, w2 * a_max / w_n
+        d0, d1, d2 = w0 - a0, w1 - a1, w2 - a2
+        da_n = sqrt(d0 * d0 + d1 * d1 + d2 * d2)
         da_max = j_max * dt_s
         if da_n > da_max:           # the jerk limit: change the acceleration at most J·dt
-            da = [c * da_max / da_n for c in da]
-        a_new = [x + c for x, c in zip(a, da)]
-        a_n = _norm(a_new)
+            d0, d1, d2 = d0 * da_max / da_n, d1 * da_max / da_n, d2 * da_max / da_n
+        n0, n1, n2 = a0 + d0, a1 + d1, a2 + d2
+        a_n = sqrt(n0 * n0 + n1 * n1 + n2 * n2)
         if a_n > a_max:             # only if the limit was lowered under way
-            a_new = [c * a_max / a_n for c in a_new]
-        v_new = [x + 0.5 * (p + q) * dt_s for x, p, q in zip(v, a, a_new)]
-        self.pos_ned_m = tuple(p + 0.5 * (x + y) * dt_s
-                               for p, x, y in zip(self.pos_ned_m, v, v_new))
-        self.jerk_ned_mps3 = tuple(c / dt_s for c in da)
-        self.acc_ned_mps2 = tuple(a_new)
-        self.vel_ned_mps = tuple(v_new)
+            n0, n1, n2 = n0 * a_max / a_n, n1 * a_max / a_n, n2 * a_max / a_n
+        u0 = v0 + 0.5 * (a0 + n0) * dt_s
+        u1 = v1 + 0.5 * (a1 + n1) * dt_s
+        u2 = v2 + 0.5 * (a2 + n2) * dt_s
+        p0, p1, p2 = self.pos_ned_m
+        self.pos_ned_m = (p0 + 0.5 * (v0 + u0) * dt_s, p1 + 0.5 * (v1 + u1) * dt_s,
+                          p2 + 0.5 * (v2 + u2) * dt_s)
+        self.jerk_ned_mps3 = (d0 / dt_s, d1 / dt_s, d2 / dt_s)
+        self.acc_ned_mps2 = (n0, n1, n2)
+        self.vel_ned_mps = (u0, u1, u2)

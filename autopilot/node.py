@@ -848,8 +848,10 @@ class AutopilotNode:
         snap = None
         for stream in self.streams:
             if stream.any_due(self.time_us):
-                snap = snap or self.snapshot()
-                stream.emit(snap)
+                names = stream.due(self.time_us)
+                if names:
+                    snap = snap or self.snapshot()
+                    stream.send(names, snap)
         self.gcs.flush_coalesced()
         self.api.flush_coalesced()
         if self.sim is not None:

@@ -82,21 +82,34 @@ class Stream:
         return now_us >= self._next_us
 
     def emit(self, snapshot: telemetry.Snapshot) -> None:
-        now = snapshot.time_us
+        self.send(self.due(snapshot.time_us), snapshot)
+
+    def due(self, now_us: int) -> list[str]:
+        """The messages to send now; their schedules move on (a message the wall cap holds
+        back is not due again before its next interval). The caller builds the snapshot only
+        if the list is not empty: most ticks that reach a due time at high speed factors are
+        all held back."""
         cap = self.wall_cap
         wall = self._clock() if cap > 0.0 else 0.0
+        names = []
         for name, due in self.due_us.items():
-            if now >= due:
+            if now_us >= due:
                 interval = self.interval_us[name]
-                self.due_us[name] = due + interval if due + interval > now else now + interval
+                self.due_us[name] = due + interval if due + interval > now_us \
+                    else now_us + interval
                 if cap > 0.0 and name not in self.requested and name != "HEARTBEAT":
                     if wall - self._sent_wall.get(name, -math.inf) < interval * 1e-6 / cap:
                         continue
                     self._sent_wall[name] = wall
-                msg = BUILDERS[name](snapshot)
-                if msg is not None:
-                    self.link.queue(msg)
+                names.append(name)
         self._next_us = min(self.due_us.values(), default=1 << 62)
+        return names
+
+    def send(self, names: list[str], snapshot: telemetry.Snapshot) -> None:
+        for name in names:
+            msg = BUILDERS[name](snapshot)
+            if msg is not None:
+                self.link.queue(msg)
 
     def set_interval(self, msg_id: int, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL on this link: −1 stops, 0 restores the default."""

@@ -81,11 +81,13 @@ def velocity_toward(pos_ned_m, target_ned_m, exit_speed_mps: float, limits: Moti
     its deceleration still on and turned back before the stop (0.26 m at MPC_ACC_HOR 3,
     MPC_JERK_AUTO 4; 8.9 m back and 2.6 m past at 8 and 4 from 15 m/s); with it, no case of
     a grid of limits, speeds and distances turns back or overshoots."""
-    to = [t - p for p, t in zip(pos_ned_m, target_ned_m)]
-    d = math.sqrt(sum(c * c for c in to))
+    p0, p1, p2 = pos_ned_m
+    g0, g1, g2 = target_ned_m
+    t0, t1, t2 = g0 - p0, g1 - p1, g2 - p2
+    d = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
     if d < 1e-9:
         return (0.0, 0.0, 0.0)
-    u = [c / d for c in to]
+    u = (t0 / d, t1 / d, t2 / d)
     cap = speed_limit_along(u, limits.xy_speed_mps, limits.up_speed_mps, limits.down_speed_mps)
     exit_mps = min(max(exit_speed_mps, 0.0), cap)
     lead_m = max(speed_mps, 0.0) * limits.acc_mps2 / (2.0 * limits.jerk_mps3)
@@ -93,7 +95,7 @@ def velocity_toward(pos_ned_m, target_ned_m, exit_speed_mps: float, limits: Moti
                                     limits.acc_mps2, limits.jerk_mps3))
     if exit_mps <= 0.0:
         speed = min(speed, d / FINAL_APPROACH_TAU_S)
-    return tuple(c * speed for c in u)
+    return (u[0] * speed, u[1] * speed, u[2] * speed)
 
 
 def arrived(point: JerkLimitedPoint, target_ned_m) -> bool:
