@@ -33,6 +33,17 @@ def test_stop_speed_by_hand():
     assert stop_speed_mps(0.0, 2.0, A, J) == 2.0 and stop_speed_mps(-1.0, 0.0, A, J) == 0.0
 
 
+@pytest.mark.parametrize("vf", [0.0, 0.3, 1.0, 2.0])
+@pytest.mark.parametrize("d", [1e-3, 0.05, 0.4, 1.5, 3.0])
+def test_short_braking_speed_brakes_exactly_the_distance_asked(d, vf):
+    # The closed form must invert the brake distance wherever the deceleration stays
+    # under A (Δv < a²/j = 2.25 m/s here).
+    v0 = stop_speed_mps(d, vf, A, J)
+    if v0 - vf < A * A / J:
+        assert _brake_distance_m(v0, vf, A, J) == pytest.approx(d, rel=1e-12)
+    assert v0 > vf
+
+
 def test_corner_speed_by_hand():
     # 90° turn within 2 m: arc radius 2·tan(45°) = 2 m, v = √(3·2) = 2.449 m/s.
     assert corner_speed_mps((1, 0, 0), (0, 1, 0), A, 2.0) == pytest.approx(math.sqrt(6.0))
