@@ -1,10 +1,10 @@
 """The error-state covariance: its prediction through one IMU interval and Kalman updates.
 
 Every buffer is allocated once; the prediction writes into them in place. ``compiled``: the
-prediction (F P Fᵀ + Q, 16×16, at every EKF step) runs as one C function built by casadi
-(quadsitl.compiled_kernel) instead of numpy's matmuls: in flight those cost ≈ 25 µs a step,
-called from Python on small matrices. numpy's BLAS sums in another order, so the two agree
-to rounding (tests/autopilot/estimator/test_covariance_kernel.py).
+prediction (F P Fᵀ + Q, 16×16, at every EKF step) and the scalar Kalman update run as C
+functions built by casadi (quadsitl.compiled_kernel) instead of numpy: in flight numpy's calls
+on small matrices cost ≈ 25 µs a prediction and ≈ 20 µs an update. numpy's BLAS sums in
+another order, so the two agree to rounding (tests/autopilot/estimator/test_covariance_kernel.py).
 """
 from __future__ import annotations
 
@@ -48,16 +48,37 @@ def _predict_function() -> ca.Function:
     return ca.Function("ekf_cov_predict", [p, v, q], [pn])
 
 
-_compiled_predict = None
+def _fuse_function() -> ca.Function:
+    """(P, h, [innov, r_var, gate_sd]) → (ratio, P − K S Kᵀ floored, dx) as ``fuse_scalar``;
+    the caller keeps P when the ratio says no."""
+    p = ca.SX.sym("P", N_ERR, N_ERR)
+    h = ca.SX.sym("h", N_ERR)
+    v = ca.SX.sym("v", 3)
+    innov, r_var, gate = v[0], v[1], v[2]
+    pht = ca.mtimes(p, h)
+    s = ca.dot(h, pht) + r_var
+    ratio = innov * innov / (gate * gate * s)
+    kst = ca.mtimes(pht, (pht * (1.0 / s)).T)
+    pn = p - kst
+    for i in range(N_ERR):
+        pn[i, i] = ca.fmax(pn[i, i], _VAR_FLOOR)
+    return ca.Function("ekf_fuse_scalar", [p, h, v], [ca.vertcat(s, ratio), pn, pht * (innov / s)])
+
+
+_compiled: dict[str, ca.Function | bool] = {}
+
+
+def _compiled_function(name: str, build) -> ca.Function | None:
+    """``build()`` compiled once per process (None without a C compiler)."""
+    fn = _compiled.get(name)
+    if fn is None:
+        from quadsitl.compiled_kernel import compile_function
+        fn = _compiled[name] = compile_function(build()) or False
+    return fn or None
 
 
 def compiled_predict() -> ca.Function | None:
-    """The prediction compiled once per process (None without a C compiler)."""
-    global _compiled_predict
-    if _compiled_predict is None:
-        from quadsitl.compiled_kernel import compile_function
-        _compiled_predict = compile_function(_predict_function()) or False
-    return _compiled_predict or None
+    return _compiled_function("predict", _predict_function)
 
 
 class ErrorCovariance:
@@ -75,14 +96,26 @@ class ErrorCovariance:
         self._q_diag = np.zeros(N_ERR)
         self._q_dt = -1.0
         fn = compiled_predict() if compiled else None
-        self.compiled = fn is not None
-        if fn is not None:
+        fuse = _compiled_function("fuse", _fuse_function) if fn is not None else None
+        self.compiled = fn is not None and fuse is not None
+        if self.compiled:
             self._v = np.zeros(13)
             self._buf, self._eval = fn.buffer()
             self._buf.set_arg(0, memoryview(self.P.reshape(-1)))
             self._buf.set_arg(1, memoryview(self._v))
             self._buf.set_arg(2, memoryview(self._q_diag))
             self._buf.set_res(0, memoryview(self._tmp.reshape(-1)))
+            self._h = np.zeros(N_ERR)
+            self._fv = np.zeros(3)
+            self._fs = np.zeros(2)
+            self._dx = np.zeros(N_ERR)
+            self._fbuf, self._feval = fuse.buffer()
+            self._fbuf.set_arg(0, memoryview(self.P.reshape(-1)))
+            self._fbuf.set_arg(1, memoryview(self._h))
+            self._fbuf.set_arg(2, memoryview(self._fv))
+            self._fbuf.set_res(0, memoryview(self._fs))
+            self._fbuf.set_res(1, memoryview(self._tmp.reshape(-1)))
+            self._fbuf.set_res(2, memoryview(self._dx))
 
     def reset(self, variances: np.ndarray) -> None:
         self.P[...] = 0.0
@@ -149,6 +182,17 @@ class ErrorCovariance:
         Returns (test ratio, error-state correction); the correction is None — and P is left
         untouched — when the test ratio innov²/(gate²·S) exceeds 1 or S is not usable.
         """
+        if self.compiled:
+            self._h[:] = h
+            self._fv[:] = (innov, r_var, gate_sd)
+            self._feval()
+            s, ratio = self._fs.tolist()
+            if not (s > 0.0) or not math.isfinite(s):
+                return math.inf, None
+            if not (ratio <= 1.0):
+                return ratio, None
+            self.P[...] = self._tmp
+            return ratio, self._dx.copy()
         pht = self.P @ h
         s = float(h @ pht) + r_var
         if not (s > 0.0) or not math.isfinite(s):

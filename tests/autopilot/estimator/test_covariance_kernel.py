@@ -1,5 +1,7 @@
-"""The compiled covariance prediction against numpy's, step by step, and the filter with it."""
+"""The compiled covariance prediction and scalar Kalman update against numpy's, step by step."""
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
@@ -36,3 +38,29 @@ def test_the_compiled_prediction_gives_numpys_covariance_over_a_long_random_run(
         assert np.abs(c_cov.P - numpy_cov.P).max() <= 1e-12 * scale, k
     assert np.array_equal(c_cov.P, c_cov.P.T)            # symmetric as it comes out
     assert not np.array_equal(c_cov.P, start)
+
+
+def test_the_compiled_scalar_update_gives_numpys_ratio_correction_and_covariance():
+    rng = np.random.default_rng(8)
+    numpy_cov, c_cov = ErrorCovariance(*SIGMAS), ErrorCovariance(*SIGMAS, compiled=True)
+    a = rng.normal(size=(N_ERR, N_ERR))
+    for cov in (numpy_cov, c_cov):
+        cov.P[...] = a @ a.T + np.eye(N_ERR)
+    accepted = rejected = 0
+    for k in range(300):
+        h = np.zeros(N_ERR)
+        h[rng.choice(N_ERR, size=int(rng.integers(1, 4)), replace=False)] = rng.normal(size=1)
+        innov, r_var, gate = float(rng.normal(0, 3)), float(rng.uniform(0.01, 2)), 3.0
+        (r1, dx1), (r2, dx2) = (cov.fuse_scalar(h, innov, r_var, gate)
+                                for cov in (numpy_cov, c_cov))
+        assert r2 == pytest.approx(r1, rel=1e-12)
+        assert (dx1 is None) == (dx2 is None)
+        if dx1 is None:
+            rejected += 1
+        else:
+            accepted += 1
+            assert np.abs(dx2 - dx1).max() <= 1e-12 * np.abs(dx1).max()
+        scale = np.abs(numpy_cov.P).max()
+        assert np.abs(c_cov.P - numpy_cov.P).max() <= 1e-11 * scale, k
+    assert accepted > 50 and rejected > 20      # both outcomes, P kept on a rejection
+    assert c_cov.fuse_scalar(np.zeros(N_ERR), 1.0, -1.0, 3.0) == (math.inf, None)   # S ≤ 0
