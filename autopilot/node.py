@@ -81,6 +81,7 @@ SIGNING_SAVE_S = 60.0         # wall seconds between saves of the signing timest
 # takes the next sample (the simulator waits meanwhile, so logs stay whole at any speed and
 # the vehicle sees nothing), at most this wall time per wait (links are served between).
 LOG_CATCH_UP_S = 0.1
+SERVICE_S = 0.001    # wall time between services of the ground-station side in lockstep
 POSITION_VALID_STD_M = 2.0      # horizontal 1σ below which the local position is usable
 CONTROL_ROWS = {   # the timing budget's controller row: what runs in the answer path
     "pid": "controller (pid: attitude+rate+mixer)",
@@ -1233,7 +1234,7 @@ class AutopilotNode:
         socks = [self.gcs.sock, self.api.sock] + ([hal_fd] if hal_fd is not None else [])
         links = [link for link in (self.sim, self.gcs, self.api) if link is not None]
         lockstep = hal.lockstep
-        last_hello = 0.0
+        last_hello = last_service = 0.0
         try:
             while not self.stop_requested:
                 if lockstep and self.logs.recorder.behind:
@@ -1242,7 +1243,15 @@ class AutopilotNode:
                 if self.gcs.has_pending or self.api.has_pending or self.logs.busy:
                     timeout = min(timeout, MavlinkUdp.COALESCE_S)  # telemetry or a log waits
                 if self._spin_s > 0.0 and self._spin_for_sim():
-                    timeout = 0.0  # the next sensor message is due soon: poll, don't sleep
+                    # Lockstep at speed: the next sensor message is due soon, so poll, don't
+                    # sleep; and serve the ground-station side (sockets, transfer timers,
+                    # log replies) once per SERVICE_S of wall time, not at every tick (at
+                    # 15× that was one system call and a dozen checks per 270 µs tick).
+                    now = time.perf_counter()
+                    if now - last_service < SERVICE_S:
+                        continue
+                    last_service = now
+                    timeout = 0.0
                 ready, _, _ = select.select(socks, [], [], timeout)
                 if hal_fd in ready if hal_fd is not None else hal.readable():
                     self._receive_sensors()
