@@ -201,6 +201,7 @@ class AutopilotNode:
                                   (0.0, 0.0, 0.0))
         self.motor_cmd = (0.0, 0.0, 0.0, 0.0)
         self._cmd_in_force = (0.0, 0.0, 0.0, 0.0)   # the commands last sent to the motors
+        self._ekf_deferred = False
         self.ticks = 0
         self.cycle_perf = PerfSamples()    # whole sensor cycle
         self.answer_perf = PerfSamples()   # sensor in → actuators out: the lockstep's share
@@ -391,7 +392,14 @@ class AutopilotNode:
                     self._baro_ref_m = float(np.mean(self._baro_ref_samples))
             else:
                 self.ekf.fuse_baro(BaroSample(t_s, baro.pressure_alt_m - self._baro_ref_m))
-        self.ekf.run_delayed()
+        if not (outer_ran and self.ekf.delayed_step_due() and not self._ekf_deferred):
+            self.ekf.run_delayed()
+            self._ekf_deferred = False
+        else:
+            # The outer loop ran in this tick: the filter's step waits for the next one, so
+            # the work after the answer is spread over the ticks (the simulator's step runs
+            # meanwhile; a tick with little to do only waits for it).
+            self._ekf_deferred = True
         t5 = perf()
         self.fusion_perf.add(t5 - t4)
         if self.time_us >= self._next_health_us:

@@ -262,6 +262,15 @@ class Ekf:
         self._imu_fifo.append((t, dt_s, gl, al, index))
         return True
 
+    def delayed_step_due(self) -> bool:
+        """``run_delayed`` would step the filter now."""
+        fifo = self._imu_fifo
+        if not fifo or self._time_s is None:
+            return False
+        dt_us = max(round(fifo[0][1] * 1e6), 1)
+        n = max((2 * self._params.predict_us + dt_us) // (2 * dt_us), 1)
+        return len(fifo) >= n and fifo[n - 1][0] <= self._time_s - self._horizon_s + 1e-9
+
     def run_delayed(self) -> None:
         """Step the filter through every IMU sample that has reached the fusion horizon,
         fusing the measurements due on the way. Each step combines the whole number of

@@ -80,3 +80,36 @@ def test_estimate_recovers_from_a_thirty_degree_attitude_error_within_ten_second
     p.run(12.0, each=lambda: errors.append(math.degrees(np.linalg.norm(p.attitude_error_rad()))))
     converged_at = next(k for k in range(len(errors)) if max(errors[k:]) < 2.0) * 0.004
     assert converged_at < 10.0
+
+
+def test_the_filter_step_and_the_outer_loop_share_no_tick_and_the_filter_keeps_up(pair_factory):
+    """The node spreads its work after the answer: an EKF step due on an outer-loop tick
+    waits one tick. It must still keep its pace (no backlog at the fusion horizon)."""
+    p = pair_factory()
+    p.run(12.0)                      # aligned and converged
+    p.arm_and_take_off(5.0)
+    ap, ekf = p.ap, p.ap.ekf
+    steps, outer, both = [0], [0], [0]
+    step, loop = ekf._ekf_step, ap._outer_loop
+
+    def counted_step(*a):
+        steps[0] += 1
+        ran_this_tick.append("ekf")
+        return step(*a)
+
+    def counted_loop(*a):
+        outer[0] += 1
+        ran_this_tick.append("outer")
+        return loop(*a)
+
+    ekf._ekf_step, ap._outer_loop = counted_step, counted_loop
+    ran_this_tick: list[str] = []
+
+    def each():
+        if len(set(ran_this_tick)) == 2:
+            both[0] += 1
+        ran_this_tick.clear()
+    p.run(10.0, each)
+    assert outer[0] == 1250 and both[0] == 0
+    assert 830 <= steps[0] <= 835      # 2,500 samples in steps of 3
+    assert len(ekf._imu_fifo) <= ekf._horizon_s / 0.004 + 4
