@@ -12,6 +12,7 @@ message ids) is left to pymavlink by the caller.
 from __future__ import annotations
 
 import hashlib
+import keyword
 import struct
 
 from fastcrc.crc16 import mcrf4xx
@@ -67,26 +68,17 @@ class FastCodec:
         # Wire order → (attribute, array length or 0); constructor order → wire position.
         self._wire = [(n, lengths[n]) for n in ordered]
         self._to_wire = [names.index(n) for n in ordered]
-        self._flat = all(lengths[n] == 0 for n in ordered)
         self.message_class = type(f"Fast_{cls.msgname}", (FastMessage,),
                                   {"__slots__": tuple(names), "msg_type": cls.msgname,
                                    "msg_id": cls.id, "fieldnames": tuple(names)})
+        self._flatten, self._assign = _layout_functions(self._wire, self._to_wire)
 
     # ---- encoding ----------------------------------------------------------------------
     def frame(self, seq: int, sysid: int, compid: int, *values, signing=None) -> bytes:
         """One MAVLink 2 frame; ``values`` in the pymavlink constructor's order. ``signing``:
         pymavlink's MAVLinkSigning of the link; when it signs outgoing frames, so does this
         (and advances its timestamp, as pymavlink does)."""
-        if self._flat:
-            flat = [values[i] for i in self._to_wire]
-        else:
-            flat = []
-            for i, (_, n) in zip(self._to_wire, self._wire):
-                if n:
-                    flat.extend(values[i])
-                else:
-                    flat.append(values[i])
-        payload = self.struct.pack(*flat).rstrip(b"\0") or b"\0"  # MAVLink 2 truncation
+        payload = self.struct.pack(*self._flatten(values)).rstrip(b"\0") or b"\0"  # truncation
         mid = self.msg_id
         signed = signing is not None and signing.sign_outgoing
         head = _header.pack(STX_V2, len(payload), mavlink2.MAVLINK_IFLAG_SIGNED if signed else 0,
@@ -111,19 +103,35 @@ class FastCodec:
         values = self.struct.unpack(payload[:self.full_len])
         m = self.message_class()
         m._seq, m._src_system, m._src_component = seq, sysid, compid
-        if self._flat:
-            for (name, _), v in zip(self._wire, values):
-                setattr(m, name, v)
-        else:
-            i = 0
-            for name, n in self._wire:
-                if n:
-                    setattr(m, name, list(values[i:i + n]))
-                    i += n
-                else:
-                    setattr(m, name, values[i])
-                    i += 1
+        self._assign(m, values)
         return m
+
+
+def _layout_functions(wire: list[tuple[str, int]], to_wire: list[int]):
+    """(flatten, assign) for one layout: constructor-order values → the flat wire tuple, and
+    the unpacked wire tuple → a message's attributes (arrays as lists). Generated as straight
+    code once per message type, as namedtuple and dataclasses generate theirs: on the lockstep
+    path a loop over 16 fields cost more than the packing itself."""
+    flat = "".join(f"*v[{i}], " if n else f"v[{i}], " for i, (_, n) in zip(to_wire, wire))
+    flatten = eval(f"lambda v: ({flat})")
+    if any(keyword.iskeyword(name) or not name.isidentifier() for name, _ in wire):
+        def assign(m, v):            # a name that cannot be written as code: the loop
+            i = 0
+            for name, n in wire:
+                setattr(m, name, list(v[i:i + n]) if n else v[i])
+                i += n or 1
+        return flatten, assign
+    lines, k = [], 0
+    for name, n in wire:
+        if n:
+            lines.append(f"    m.{name} = list(v[{k}:{k + n}])")
+            k += n
+        else:
+            lines.append(f"    m.{name} = v[{k}]")
+            k += 1
+    namespace: dict = {}
+    exec("def assign(m, v):\n" + "\n".join(lines or ["    pass"]), namespace)
+    return flatten, namespace["assign"]
 
 
 _WIRE_TYPES = {"uint64_t": ("Q", 8), "int64_t": ("q", 8), "double": ("d", 8),

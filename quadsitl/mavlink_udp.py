@@ -106,8 +106,7 @@ class MavlinkUdp:
         return parser
 
     def _destinations(self) -> list[tuple[str, int]]:
-        if not self._multi:
-            return [self.peer] if self.peer is not None else []
+        """Where a many-peer link sends: every peer heard lately, else the default one."""
         now = time.monotonic()
         alive = [a for a, seen in self.peers.items() if now - seen < self.PEER_TIMEOUT_S]
         if alive:
@@ -167,13 +166,20 @@ class MavlinkUdp:
         data, self._pending = bytes(self._pending), bytearray()
         if self.tap is not None:
             self.tap("out", data)
+        if not self._multi:    # one peer (the HIL link): no list of destinations to build
+            if self.peer is not None:
+                self._send_to(data, self.peer)
+            return
         for dest in self._destinations():
-            try:
-                self.sock.sendto(data, dest)
-                self.counters.datagrams_out += 1
-            except OSError:
-                # A peer that is not (yet) listening must not stop the simulation.
-                pass
+            self._send_to(data, dest)
+
+    def _send_to(self, data: bytes, dest) -> None:
+        try:
+            self.sock.sendto(data, dest)
+            self.counters.datagrams_out += 1
+        except OSError:
+            # A peer that is not (yet) listening must not stop the simulation.
+            pass
 
     def receive(self, max_datagrams: int = 1_000_000) -> list:
         """Messages of up to ``max_datagrams`` datagrams waiting on the socket (non-blocking)."""
