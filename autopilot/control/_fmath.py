@@ -3,8 +3,10 @@
 The cascade runs once per 250 Hz IMU sample and must cost well under 100 µs; numpy spends ~1 µs
 per call on 3-element arrays, plain float arithmetic ~30 ns per operation. Conventions are those
 of ``quadsitl.rotation`` (Hamilton, ``[w, x, y, z]``, q rotates body FRD → NED), which the tests
-check these helpers against. AttitudeControl inlines the same formulas (quat_mul,
-quat_dcm_z, quat_world_z_in_body, quat_from_two_vectors) to save the call overhead.
+check these helpers against. AttitudeControl inlines some of them (quat_dcm_z,
+quat_world_z_in_body, quat_from_two_vectors) to save the call overhead; quat_inv_mul and
+quat_mul_z it shares with its compiled form (inner_loop_kernel), which calls them on casadi
+symbols.
 """
 from __future__ import annotations
 
@@ -40,6 +42,23 @@ def finite3(v) -> bool:
 quat_mul = fastquat.mul  # Hamilton product a ⊗ b on float tuples, shared with the estimator
 
 
+
+
+def quat_inv_mul(a, b):
+    """a⁻¹ ⊗ b for a unit quaternion ``a``. Plain arithmetic, so it takes floats or casadi
+    symbols alike: the attitude law and its compiled form (inner_loop_kernel) share it."""
+    w, x, y, z = a
+    bw, bx, by, bz = b
+    return (w * bw + x * bx + y * by + z * bz,
+            w * bx - x * bw - y * bz + z * by,
+            w * by + x * bz - y * bw - z * bx,
+            w * bz - x * by + y * bx - z * bw)
+
+
+def quat_mul_z(q, cw, sz):
+    """q ⊗ (cw, 0, 0, sz): a turn about the body z axis appended (floats or casadi symbols)."""
+    rw, rx, ry, rz = q
+    return rw * cw - rz * sz, rx * cw + ry * sz, ry * cw - rx * sz, rz * cw + rw * sz
 
 
 def quat_normalized(q):

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from quadsitl.paramspec import param
 
-from ._fmath import ZERO3, quat4, quat_normalized
+from ._fmath import ZERO3, quat4, quat_inv_mul, quat_mul_z, quat_normalized
 from .relay import Relay
 
 _isfinite = math.isfinite
@@ -142,13 +142,8 @@ class AttitudeControl:
         mz = 1.0 if mz > 1.0 else (-1.0 if mz < -1.0 else mz)
         yw = 0.0 if self.yaw_free else self._yaw_w
         cw, sz = math.cos(yw * math.acos(mw)), math.sin(yw * math.asin(mz))
-        # qd = qd_red ⊗ (cw, 0, 0, sz)
-        qw_, qx_, qy_, qz_ = rw * cw - rz * sz, rx * cw + ry * sz, ry * cw - rx * sz, rz * cw + rw * sz
-        # qe = q⁻¹ ⊗ qd, canonical
-        ew = w * qw_ + x * qx_ + y * qy_ + z * qz_
-        ex = w * qx_ - x * qw_ - y * qz_ + z * qy_
-        ey = w * qy_ + x * qz_ - y * qw_ - z * qx_
-        ez = w * qz_ - x * qy_ + y * qx_ - z * qw_
+        # qe = q⁻¹ ⊗ qd with qd = qd_red ⊗ (cw, 0, 0, sz), canonical
+        ew, ex, ey, ez = quat_inv_mul(q, quat_mul_z((rw, rx, ry, rz), cw, sz))
         s = 2.0 if ew >= 0.0 else -2.0
         ex, ey, ez = s * ex, s * ey, s * ez
         g = self._gain

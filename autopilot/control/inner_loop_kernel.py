@@ -24,6 +24,7 @@ import numpy as np
 
 from quadsitl.compiled_kernel import compile_function
 
+from ._fmath import quat_inv_mul, quat_mul_z
 from .attitude_control import AttitudeControl, AttitudeControlStatus
 from .mixer import _TOL, _YAW_HEADROOM, Mixer, MixerStatus
 from .rate_control import _I_FACTOR_RATE_RADPS, RateControl, RateControlStatus
@@ -86,11 +87,7 @@ def _attitude(q, qd_raw, yaw_ff, yaw_w, gain, lim):
     mw = ca.if_else(mw > 1.0, 1.0, mw)
     mz = ca.if_else(mz > 1.0, 1.0, ca.if_else(mz < -1.0, -1.0, mz))
     cw, sz = ca.cos(yaw_w * ca.acos(mw)), ca.sin(yaw_w * ca.asin(mz))
-    qw_, qx_, qy_, qz_ = rw * cw - rz * sz, rx * cw + ry * sz, ry * cw - rx * sz, rz * cw + rw * sz
-    ew = w * qw_ + x * qx_ + y * qy_ + z * qz_
-    ex = w * qx_ - x * qw_ - y * qz_ + z * qy_
-    ey = w * qy_ + x * qz_ - y * qw_ - z * qx_
-    ez = w * qz_ - x * qy_ + y * qx_ - z * qw_
+    ew, ex, ey, ez = quat_inv_mul((w, x, y, z), quat_mul_z((rw, rx, ry, rz), cw, sz))
     s = ca.if_else(ew >= 0.0, 2.0, -2.0)
     ex, ey, ez = s * ex, s * ey, s * ez
     rsx, rsy, rsz = gain[0] * ex, gain[1] * ey, gain[2] * ez
