@@ -183,10 +183,10 @@ class EncodedMessage:
         return self.codec.message_class.msg_type
 
     def pack(self, mav) -> bytes:
-        frame = self.codec.frame(mav.seq, mav.srcSystem, mav.srcComponent, *self.values,
-                                 signing=mav.signing)
-        mav.seq = (mav.seq + 1) % 256
-        return frame
+        # As pymavlink's pack: the sender (MavlinkUdp.queue, MAVLink.send) advances the
+        # sequence; advancing it here too left a gap that stations counted as a lost message.
+        return self.codec.frame(mav.seq, mav.srcSystem, mav.srcComponent, *self.values,
+                                signing=mav.signing)
 
 
 # Removed from common.xml after pymavlink 2.4.50's snapshot, still sent by PX4 on request

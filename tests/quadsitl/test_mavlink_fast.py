@@ -187,3 +187,17 @@ def test_a_frame_on_a_link_that_does_not_sign_stays_unsigned():
     mav.signing.sign_outgoing = False
     frame = fast.EncodedMessage(fast.PROTOCOL_VERSION, 200, 100, 200, [0] * 8, [0] * 8).pack(mav)
     assert frame[2] == 0 and fast.split_frames(frame) == [(0, len(frame), 300)]
+
+
+def test_a_queued_fast_message_takes_one_sequence_number_as_a_pymavlink_one_does():
+    from quadsitl.mavlink_udp import MavlinkUdp
+    link = MavlinkUdp("udpout", "127.0.0.1", 9, 1, 1)
+    try:
+        link.queue(mavlink2.MAVLink_attitude_message(*ATTITUDE_VALUES))
+        link.queue(fast.EncodedMessage(fast.PROTOCOL_VERSION, 200, 100, 200, [0] * 8, [0] * 8))
+        link.queue(mavlink2.MAVLink_attitude_message(*ATTITUDE_VALUES))
+        data = bytes(link._pending)
+        seqs = [data[start + 4] for start, _, _ in fast.split_frames(data)]
+    finally:
+        link.close()
+    assert seqs == [0, 1, 2]
