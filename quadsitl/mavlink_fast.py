@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import keyword
+import operator
 import struct
 
 from fastcrc.crc16 import mcrf4xx
@@ -72,6 +73,8 @@ class FastCodec:
                                   {"__slots__": tuple(names), "msg_type": cls.msgname,
                                    "msg_id": cls.id, "fieldnames": tuple(names)})
         self._flatten, self._assign = _layout_functions(self._wire, self._to_wire)
+        get = operator.attrgetter(*names) if names else (lambda m: ())
+        self._values_of = get if len(names) != 1 else (lambda m: (get(m),))
 
     # ---- encoding ----------------------------------------------------------------------
     def frame(self, seq: int, sysid: int, compid: int, *values, signing=None) -> bytes:
@@ -95,6 +98,11 @@ class FastCodec:
         tail = bytes([signing.link_id]) + stamp.to_bytes(6, "little")
         digest = hashlib.sha256(signing.secret_key + frame + tail).digest()[:6]
         return frame + tail + digest
+
+    def frame_of(self, msg, seq: int, sysid: int, compid: int, signing=None) -> bytes:
+        """``frame`` of a message object of this type (a pymavlink one): the same bytes as
+        its ``pack``."""
+        return self.frame(seq, sysid, compid, *self._values_of(msg), signing=signing)
 
     # ---- decoding ----------------------------------------------------------------------
     def decode(self, payload: bytes, seq: int, sysid: int, compid: int) -> FastMessage:
@@ -194,6 +202,23 @@ class EncodedMessage:
 PROTOCOL_VERSION_DEF = MessageDefinition("PROTOCOL_VERSION", 300, [
     ("uint16_t", "version", 0), ("uint16_t", "min_version", 0), ("uint16_t", "max_version", 0),
     ("uint8_t", "spec_version_hash", 8), ("uint8_t", "library_version_hash", 8)])
+
+_BY_CLASS: dict[type, "FastCodec | None"] = {}
+
+
+def codec_for(cls) -> "FastCodec | None":
+    """The codec of a pymavlink message class, built once; None for classes it does not take
+    (text fields, which pymavlink encodes from str, and anything not a pymavlink message)."""
+    try:
+        return _BY_CLASS[cls]
+    except KeyError:
+        pass
+    unpacker = getattr(cls, "unpacker", None)
+    ok = (unpacker is not None and hasattr(cls, "crc_extra") and "s" not in unpacker.format
+          and issubclass(cls, mavlink2.MAVLink_message))
+    codec = _BY_CLASS[cls] = FastCodec(cls) if ok else None
+    return codec
+
 
 HIL_SENSOR = FastCodec(mavlink2.MAVLink_hil_sensor_message)
 HIL_ACTUATOR_CONTROLS = FastCodec(mavlink2.MAVLink_hil_actuator_controls_message)

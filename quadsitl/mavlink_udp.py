@@ -10,7 +10,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from fastcrc.crc16 import mcrf4xx
 
-from quadsitl.mavlink_fast import CODECS, HEADER_LEN, STX_V2, split_frames
+from quadsitl.mavlink_fast import CODECS, HEADER_LEN, STX_V2, codec_for, split_frames
 from quadsitl.signing import IFLAG_SIGNED, SIGNATURE_LEN
 
 STX_V1 = 0xFE
@@ -131,7 +131,12 @@ class MavlinkUdp:
         if not self._pending:
             self._pending_since = time.monotonic()
         mav = self.mav
-        self._pending += msg.pack(mav)
+        codec = codec_for(type(msg))
+        if codec is None:
+            self._pending += msg.pack(mav)
+        else:    # the struct-level codec: the same bytes as pymavlink's pack in half the time
+            self._pending += codec.frame_of(msg, mav.seq, mav.srcSystem, mav.srcComponent,
+                                            signing=mav.signing)
         # pymavlink's send() advances the sequence, pack() does not: without this every
         # message would carry the same number and a ground station count them all as lost
         mav.seq = (mav.seq + 1) % 256

@@ -201,3 +201,30 @@ def test_a_queued_fast_message_takes_one_sequence_number_as_a_pymavlink_one_does
     finally:
         link.close()
     assert seqs == [0, 1, 2]
+
+
+def test_every_telemetry_stream_and_common_reply_packs_as_pymavlink_packs_it():
+    # MavlinkUdp.queue sends pymavlink messages through codec_for: byte for byte the same
+    from autopilot.streams import BUILDERS
+    from tests.autopilot.test_telemetry import snapshot
+    snap = snapshot(time_us=123_456_000)
+    msgs = [b(snap) for b in BUILDERS.values()]
+    msgs += [mavlink2.MAVLink_command_ack_message(400, 0, 0, 0, 255, 190),
+             mavlink2.MAVLink_mission_item_int_message(1, 190, 3, 3, 16, 0, 1, 0.0, 2.0, 0.0,
+                                                       float("nan"), 473_977_420, 85_455_940,
+                                                       10.0, 0),
+             mavlink2.MAVLink_mission_count_message(255, 190, 12, 0)]
+    checked = 0
+    for m in msgs:
+        if m is None:
+            continue
+        codec = fast.codec_for(type(m))
+        assert codec is not None, m.get_type()
+        theirs = pymavlink_frame(m, 42, 1, 1)
+        assert codec.frame_of(m, 42, 1, 1) == theirs, m.get_type()
+        checked += 1
+    assert checked >= len(BUILDERS)
+    # text fields (pymavlink encodes them from str) stay with pymavlink
+    assert fast.codec_for(mavlink2.MAVLink_statustext_message) is None
+    assert fast.codec_for(mavlink2.MAVLink_named_value_float_message) is None
+    assert fast.codec_for(fast.EncodedMessage) is None
