@@ -52,7 +52,7 @@ class OutputPredictor:
         self.q_t = tuple(np.asarray(q, dtype=float).tolist())
         self.vel_pos_t = tuple(np.asarray(vel_pos_ned, dtype=float).tolist())
         self._rate_corr_radps = (0.0, 0.0, 0.0)
-        self._err_integral = np.zeros(6)
+        self._err_integral = [0.0] * 6
         self._gain_key = None
         self._n_pushed = 0
         self._n_consumed = 0
@@ -93,17 +93,25 @@ class OutputPredictor:
         if key != self._gain_key:
             vel_gain = dt_s / min(max(vel_tau_s, dt_s), 10.0)
             pos_gain = dt_s / min(max(pos_tau_s, dt_s), 10.0)
-            self._gains = np.array((vel_gain,) * 3 + (pos_gain,) * 3)
-            self._igains = _INTEGRAL_SHARE * self._gains ** 2
+            self._gains = (vel_gain,) * 3 + (pos_gain,) * 3
+            self._igains = tuple(_INTEGRAL_SHARE * (g * g) for g in self._gains)
             self._gain_key = key
-        err = vel_pos_ekf - self._vp_hist[slot]
-        self._err_integral += err
-        self.shift(err * self._gains + self._err_integral * self._igains)
+        # On floats, as at every EKF step (the same operations numpy did, element by element).
+        integ, gains, igains = self._err_integral, self._gains, self._igains
+        past = self._vp_hist[slot].tolist()
+        step = []
+        for i, e in enumerate(vel_pos_ekf.tolist()):
+            err = e - past[i]
+            integ[i] += err
+            step.append(err * gains[i] + integ[i] * igains[i])
+        self.shift(step)
 
-    def shift(self, dvel_pos_ned: np.ndarray) -> None:
-        """Move the current state and its history by the same amount (EKF resets, corrections)."""
+    def shift(self, dvel_pos_ned) -> None:
+        """Move the current state and its history by the same amount (EKF resets, corrections);
+        6 floats, as a sequence or an array."""
         self._vp_hist += dvel_pos_ned
-        self.vel_pos_t = tuple((np.array(self.vel_pos_t) + dvel_pos_ned).tolist())
+        d = dvel_pos_ned.tolist() if isinstance(dvel_pos_ned, np.ndarray) else dvel_pos_ned
+        self.vel_pos_t = tuple(v + c for v, c in zip(self.vel_pos_t, d))
 
     def rotate(self, dq_ned) -> None:
         """Turn the attitude and its history by the NED-frame rotation ``dq_ned`` (yaw reset)."""
