@@ -32,7 +32,7 @@ from quadsitl.rotation import dcm_from_quat
 from simulator.battery import Battery
 from simulator.control_link import ControlLink
 from simulator.dynamics import (IU_CMD, IU_EFF, IU_FORCE, IU_TORQUE, IU_WIND, IX_POS, IX_QUAT,
-                                IX_RATE, IX_ROTOR, IX_VEL, N_STATE, Stepper,
+                                IX_RATE, IX_ROTOR, IX_VEL, N_INPUT, N_STATE, Stepper,
                                 derivative_function, resting_state)
 from simulator.environment import Environment
 from quadsitl.mavlink_fast import HIL_GPS, HIL_SENSOR, HIL_STATE_QUATERNION
@@ -404,20 +404,17 @@ class SimulatorNode:
     # ---- physics -----------------------------------------------------------------------
     def _advance(self) -> None:
         s = self.stepper
-        u = s.u
-        u[IU_CMD] = self.motor_cmd
         t_s = self.t_us * 1e-6
-        u[IU_WIND] = self.env.wind_ned_mps(self.dt_s)
+        wind = self.env.wind_ned_mps(self.dt_s)
         force, torque = self.env.disturbance(t_s)
         if self.stand.holding(t_s):
             f_stand, t_stand = self.stand.load(s.x)
             force = [a + b for a, b in zip(force, f_stand)]
             torque = [a + b for a, b in zip(torque, t_stand)]
-        u[IU_FORCE] = force
-        u[IU_TORQUE] = torque
         p = self.store.propulsion
-        eff = (p.motor1_eff, p.motor2_eff, p.motor3_eff, p.motor4_eff)
-        u[IU_EFF] = eff
+        # The whole input in one write: IU_CMD … IU_EFF follow each other in this order.
+        s.u[:] = (*self.motor_cmd, *wind, *force, *torque,
+                  p.motor1_eff, p.motor2_eff, p.motor3_eff, p.motor4_eff)
         v_before = s.x[IX_VEL].copy()
         s.step()
         self.t_us += self.dt_us
@@ -499,6 +496,10 @@ class SimulatorNode:
             if self.truth is not None:
                 self.truth.close()
         return self.stats
+
+
+assert (IU_CMD.stop, IU_WIND.stop, IU_FORCE.stop, IU_TORQUE.stop, IU_EFF.stop) == \
+    (IU_WIND.start, IU_FORCE.start, IU_TORQUE.start, IU_EFF.start, N_INPUT)   # _advance
 
 
 def _next_due(due_us: int, interval_us: int, now_us: int) -> int:
