@@ -176,7 +176,7 @@ class SimulatorNode:
         if t_us >= self._next_mag_us:
             self._next_mag_us = _next_due(self._next_mag_us,
                                           int(round(1e6 / self.store.mag.rate_hz)), t_us)
-            mag = self.mag.sample(dcm_from_quat(x[IX_QUAT]))
+            mag = self.mag.sample(dcm_from_quat(x[IX_QUAT].tolist()))   # floats: no numpy scalars
             if mag is not None:
                 self._last_mag = mag
                 fields |= FIELDS_MAG
@@ -225,17 +225,19 @@ class SimulatorNode:
             fix.satellites, 0, 0)
 
     def _state_values(self) -> tuple:
-        x = self.stepper.x
-        lat, lon, alt = self.ltp.geodetic_from_ned(float(x[0]), float(x[1]), float(x[2]))
-        wind = self.stepper.u[IU_WIND]
-        airspeed = float(np.linalg.norm(x[IX_VEL] - wind))
-        sf_mg = self.stepper.specific_force_frd * (1000.0 / 9.80665)
+        x = self.stepper.x.tolist()     # floats: numpy scalars cost more than the arithmetic
+        lat, lon, alt = self.ltp.geodetic_from_ned(x[0], x[1], x[2])
+        wn, we, wd = self.stepper.u[IU_WIND].tolist()
+        an, ae, ad = x[3] - wn, x[4] - we, x[5] - wd
+        airspeed = math.sqrt(an * an + ae * ae + ad * ad)
+        k = 1000.0 / 9.80665
+        fx, fy, fz = self.stepper.specific_force_frd.tolist()
         return (
-            self.t_us, [float(v) for v in x[IX_QUAT]], float(x[10]), float(x[11]), float(x[12]),
+            self.t_us, x[6:10], x[10], x[11], x[12],
             int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             _i16(x[3] * 100), _i16(x[4] * 100), _i16(x[5] * 100),
             _u16(airspeed * 100), _u16(airspeed * 100),
-            _i16(sf_mg[0]), _i16(sf_mg[1]), _i16(sf_mg[2]))
+            _i16(fx * k), _i16(fy * k), _i16(fz * k))
 
     def _battery_message(self) -> mavlink2.MAVLink_battery_status_message:
         b = self.battery
