@@ -217,7 +217,7 @@ class InnerLoopKernel:
         self._key: tuple = ()
         self.runs = 0   # samples the kernel computed (the rest went to the Python path)
         if native is not None:
-            self._fn = native
+            self._fn = native      # held: the buffer evaluates it
             self._buf, self._eval = native.buffer()
             self._buf.set_arg(0, memoryview(self._u))
             self._buf.set_arg(1, memoryview(self._p))
