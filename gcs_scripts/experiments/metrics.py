@@ -69,11 +69,27 @@ def rms_ned(a_ned_m, b_ned_m) -> tuple:
     return tuple(float(v) for v in np.sqrt(np.nanmean((a_ned_m - b_ned_m) ** 2, axis=0)))
 
 
+REF_GRID_S = 0.002   # the reference sampled this densely once, interpolated for every lag
+
+
 def lag_s(t_s, y, ref_fn, max_lag_s: float = 3.0, step_s: float = 0.01) -> float:
     """The delay d ≥ −0.5 s that best explains y(t) ≈ ref(t − d) (least squares over a grid;
-    ``ref_fn(t_s) → (n, k)``): how far the response trails the reference in time."""
+    ``ref_fn(t_s) → (n, k)``): how far the response trails the reference in time.
+
+    The reference is evaluated once on a 2 ms grid covering every shifted time and linearly
+    interpolated per lag: evaluating it at the 351 shifts of every sample took most of the
+    experiments' analysis (a path's position moves ≈ a·h²/8 ≈ 1 µm off its chord at 2 ms)."""
+    t_s = np.asarray(t_s, dtype=float)
+    y = np.asarray(y, dtype=float).reshape(len(t_s), -1)
     lags = np.arange(-0.5, max_lag_s + step_s, step_s)
-    cost = [np.mean((y - ref_fn(t_s - d)) ** 2) for d in lags]
+    grid = np.arange(t_s.min() - lags[-1] - REF_GRID_S, t_s.max() - lags[0] + 2 * REF_GRID_S,
+                     REF_GRID_S)
+    ref = np.asarray(ref_fn(grid), dtype=float).reshape(len(grid), -1)
+    cost = []
+    for d in lags:
+        shifted = t_s - d
+        r = np.column_stack([np.interp(shifted, grid, ref[:, k]) for k in range(ref.shape[1])])
+        cost.append(np.mean((y - r) ** 2))
     return float(lags[int(np.argmin(cost))])
 
 
