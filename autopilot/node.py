@@ -392,14 +392,13 @@ class AutopilotNode:
                     self._baro_ref_m = float(np.mean(self._baro_ref_samples))
             else:
                 self.ekf.fuse_baro(BaroSample(t_s, baro.pressure_alt_m - self._baro_ref_m))
-        if not (outer_ran and self.ekf.delayed_step_due() and not self._ekf_deferred):
+        # A filter step due on a tick the outer loop ran in waits for the next tick (once):
+        # the work after the answer is spread over the ticks (the simulator's step runs
+        # meanwhile; a tick with little to do only waits for it).
+        defer = outer_ran and not self._ekf_deferred and self.ekf.delayed_step_due()
+        if not defer:
             self.ekf.run_delayed()
-            self._ekf_deferred = False
-        else:
-            # The outer loop ran in this tick: the filter's step waits for the next one, so
-            # the work after the answer is spread over the ticks (the simulator's step runs
-            # meanwhile; a tick with little to do only waits for it).
-            self._ekf_deferred = True
+        self._ekf_deferred = defer
         t5 = perf()
         self.fusion_perf.add(t5 - t4)
         if self.time_us >= self._next_health_us:

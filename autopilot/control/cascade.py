@@ -92,7 +92,7 @@ class CascadeGains:
 
 class CascadedPid:
     """``compiled``: run attitude, rate and mixer through the compiled kernel where it applies
-    (inner_loop_kernel; same results, ≈ 4× less time); the flight stack does, where a C
+    (inner_loop_kernel; the same results to rounding, ≈ ⅓ of the time); the flight stack does, where a C
     compiler is found."""
 
     def __init__(self, airframe: Airframe | None = None, gains: CascadeGains | None = None,

@@ -112,7 +112,7 @@ class Ekf:
 
     def __init__(self, params: EkfParams | None = None, compiled: bool = False):
         self._params = params if params is not None else EkfParams()
-        self._compiled = compiled   # the covariance prediction in C (covariance.py)
+        self._compiled = compiled   # covariance prediction and update in C (covariance.py)
         self._earth_field_ned_gauss: np.ndarray | None = None
         self._declination_rad = math.radians(self._params.mag_decl_deg)
         # Dip of the field, for the heading Jacobian: from set_earth_field(), else measured at
@@ -264,24 +264,29 @@ class Ekf:
 
     def delayed_step_due(self) -> bool:
         """``run_delayed`` would step the filter now."""
+        n, newest_due = self._step_plan()
+        fifo = self._imu_fifo
+        return n > 0 and len(fifo) >= n and fifo[n - 1][0] <= newest_due
+
+    def _step_plan(self) -> tuple[int, float]:
+        """(samples per EKF step, newest sample time at the fusion horizon); (0, nan) when
+        there is nothing to step. A step combines the whole number of samples nearest
+        EKF2_PREDICT_US, rounded half up as PX4's ImuDownSampler does (10 ms of 4 ms
+        samples: 3 per step)."""
         fifo = self._imu_fifo
         if not fifo or self._time_s is None:
-            return False
+            return 0, math.nan
         dt_us = max(round(fifo[0][1] * 1e6), 1)
-        n = max((2 * self._params.predict_us + dt_us) // (2 * dt_us), 1)
-        return len(fifo) >= n and fifo[n - 1][0] <= self._time_s - self._horizon_s + 1e-9
+        n = max((2 * self._params.predict_us + dt_us) // (2 * dt_us), 1)   # in integers: exact
+        return n, self._time_s - self._horizon_s + 1e-9
 
     def run_delayed(self) -> None:
         """Step the filter through every IMU sample that has reached the fusion horizon,
-        fusing the measurements due on the way. Each step combines the whole number of
-        samples nearest EKF2_PREDICT_US, rounded half up as PX4's ImuDownSampler does (10 ms
-        of 4 ms samples: 3 per step)."""
-        fifo = self._imu_fifo
-        if not fifo or self._time_s is None:
+        fusing the measurements due on the way (``_step_plan``: how many samples a step)."""
+        n, newest_due = self._step_plan()
+        if n == 0:
             return
-        newest_due = self._time_s - self._horizon_s + 1e-9
-        dt_us = max(round(fifo[0][1] * 1e6), 1)
-        n = max((2 * self._params.predict_us + dt_us) // (2 * dt_us), 1)   # in integers: exact
+        fifo = self._imu_fifo
         while len(fifo) >= n and fifo[n - 1][0] <= newest_due:
             if n == 1:
                 self._ekf_step(*fifo.popleft())
