@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: sitl test bench experiments clean
+.PHONY: sitl test bench experiments bytecode clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -12,20 +12,27 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-sitl: $(STAMP)
+# Where PYTHONDONTWRITEBYTECODE is set (as on the machines CI runs on) Python caches no
+# bytecode, so every vehicle process compiled the project's sources again at its start
+# (≈ 0.15 s each, hundreds of starts in the suite). compileall writes the cache explicitly,
+# and only for files changed since it last ran.
+bytecode: $(STAMP)
+	$(BIN)/python -m compileall -q -j 0 autopilot simulator quadsitl gcs_scripts bench tests
+
+sitl: bytecode
 	$(BIN)/quadsitl run $(ARGS)
 
-test: $(STAMP)
+test: bytecode
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 # The seeds' experiments as SITL flights: experiments_out/report.md and its PNGs.
 # EXPERIMENTS_ARGS=--quick for the short version, --only seed002 for one seed.
-experiments: $(STAMP)
+experiments: bytecode
 	$(BIN)/python -m gcs_scripts.experiments --out experiments_out $(EXPERIMENTS_ARGS)
 
 # Every figure of issue #11 in one table (bench/suite.py); BENCH_ARGS=--quick for a smoke run,
 # BENCH_ARGS="--json OUT" to keep the rows.
-bench: $(STAMP)
+bench: bytecode
 	$(BIN)/python bench/suite.py $(BENCH_ARGS)
 
 clean:

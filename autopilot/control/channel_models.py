@@ -48,7 +48,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from quadsitl.airframe import Airframe
 
@@ -133,6 +132,9 @@ class ChannelModel:
         m = np.zeros((4, 4))
         m[:3, :3] = a
         m[:3, 3] = b
+        # scipy.linalg costs a process ≈ 0.2 s to import; only the composite (built when
+        # selected) needs it, so every autopilot that flies the PID starts without it.
+        from scipy.linalg import expm
         e = expm(m * dt_s)
         return e[:3, :3], e[:3, 3]
 
