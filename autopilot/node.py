@@ -1190,9 +1190,11 @@ class AutopilotNode:
             self.commander.health = dataclasses.replace(
                 self.commander.health, gyro_ok=False, accel_ok=False, mag_ok=False,
                 baro_ok=False, gps_ok=False, estimator_ok=False)
-        if self.sensor_watch.lost:
-            for link in (self.gcs, self.api):
-                link.queue(telemetry.sys_status(self.snapshot()))
+        # The clock stands still (sensors lost, or the simulator paused): the streams run on
+        # simulated time and send nothing meanwhile, but a station that first speaks now must
+        # still see the vehicle's health (can it arm?), not only its heartbeat.
+        for link in (self.gcs, self.api):
+            link.queue(telemetry.sys_status(self.snapshot()))
 
     def _sensors_back(self) -> None:
         silent_s = self.sensor_watch.back(time.monotonic())

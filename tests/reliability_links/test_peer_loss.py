@@ -11,7 +11,10 @@ not a dead one.
 """
 from __future__ import annotations
 
+import time
+
 import pytest
+from pymavlink import mavutil
 
 from tests.conftest import free_instance
 from tests.reliability_links.pair import pump_for, wait_exit
@@ -114,3 +117,29 @@ def test_a_paused_simulator_is_not_taken_for_a_lost_one(spawn_logged, vehicles):
     assert v.set_sim_param("SIM_PAUSE_T", 0.0) == 0.0
     v.fly_for(1.0)
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0) == MAV.MAV_RESULT_ACCEPTED
+
+
+def test_a_station_that_first_speaks_during_a_pause_still_sees_the_vehicles_health(
+        spawn_logged, vehicles):
+    """The streams run on simulated time, which stands still in a pause: the vehicle's
+    wall-clock keep-alive carries SYS_STATUS beside the HEARTBEAT, so a station connecting
+    now can tell whether it may arm (it once got heartbeats only, and waited in vain)."""
+    i = free_instance()
+    autopilot(spawn_logged, i)
+    simulator(spawn_logged, i, "--param", "SIM_PAUSE_T=9")
+    ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + i}", source_system=254,
+                                     source_component=190, dialect="common")
+    try:
+        deadline, paused = time.monotonic() + 60.0, False
+        while not paused and time.monotonic() < deadline:   # the GCS link stays silent
+            ctl.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            m = ctl.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.5)
+            paused = m is not None and m.name == "PAUSED" and m.value == 1.0
+        assert paused, "the simulator never paused"
+    finally:
+        ctl.close()
+    v = vehicles(i)      # the first word on the GCS link: after the pause began
+    status = v.wait_message("SYS_STATUS", timeout_s=5.0)
+    assert status.onboard_control_sensors_health & GYRO
+    v.wait(lambda: "PAUSED" in v.sim_values, 5.0, "the simulator's status")
+    assert v.sim_values["PAUSED"] == 1.0 and v.sim_values["TIME_S"] == pytest.approx(9.0)
