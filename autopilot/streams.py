@@ -72,37 +72,72 @@ class Stream:
         self.default_interval_us = {n: int(round(1e6 / hz)) for n, hz in rates_hz.items()}
         self.interval_us = dict(self.default_interval_us)
         self.due_us = dict.fromkeys(self.interval_us, 0)
-        self._next_us = 0   # the earliest due time: one comparison per tick when none is due
-        self.wall_cap = wall_cap
         self._clock = clock
         self.requested: set[str] = set()      # rates set by SET_MESSAGE_INTERVAL: not capped
         self._sent_wall: dict[str, float] = {}
+        self.wall_cap = wall_cap      # (also opens the gates below)
+
+    @property
+    def wall_cap(self) -> float:
+        return self._wall_cap
+
+    @wall_cap.setter
+    def wall_cap(self, cap: float) -> None:
+        self._wall_cap = cap
+        self._reopen()
+
+    def _reopen(self) -> None:
+        # The gates ``any_due`` checks, open until ``due`` has run: the earliest due time of
+        # any message, of one the cap never holds, and the wall time the cap first lets one
+        # through. Above real time most ticks that reach a due time find every due message
+        # held by the cap; the gates answer those with two comparisons instead of a pass
+        # over the whole set.
+        self._next_us = self._next_free_us = 0
+        self._wall_open = -math.inf
 
     def any_due(self, now_us: int) -> bool:
-        return now_us >= self._next_us
+        if now_us < self._next_us:
+            return False
+        return now_us >= self._next_free_us or self._clock() >= self._wall_open
 
     def emit(self, snapshot: telemetry.Snapshot) -> None:
-        self.send(self.due(snapshot.time_us), snapshot)
+        if self.any_due(snapshot.time_us):
+            self.send(self.due(snapshot.time_us), snapshot)
 
     def due(self, now_us: int) -> list[str]:
         """The messages to send now; their schedules move on (a message the wall cap holds
         back is not due again before its next interval). The caller builds the snapshot only
         if the list is not empty: most ticks that reach a due time at high speed factors are
         all held back."""
-        cap = self.wall_cap
+        cap = self._wall_cap
         wall = self._clock() if cap > 0.0 else 0.0
         names = []
+        never = 1 << 62
+        next_us = next_free_us = never
+        wall_open = math.inf
         for name, due in self.due_us.items():
+            capped = cap > 0.0 and name not in self.requested and name != "HEARTBEAT"
             if now_us >= due:
                 interval = self.interval_us[name]
-                self.due_us[name] = due + interval if due + interval > now_us \
+                due = self.due_us[name] = due + interval if due + interval > now_us \
                     else now_us + interval
-                if cap > 0.0 and name not in self.requested and name != "HEARTBEAT":
-                    if wall - self._sent_wall.get(name, -math.inf) < interval * 1e-6 / cap:
-                        continue
-                    self._sent_wall[name] = wall
-                names.append(name)
-        self._next_us = min(self.due_us.values(), default=1 << 62)
+                if capped:
+                    allowed = self._sent_wall.get(name, -math.inf) + interval * 1e-6 / cap
+                    if wall >= allowed:
+                        self._sent_wall[name] = wall
+                        names.append(name)
+                        allowed = wall + interval * 1e-6 / cap
+                    wall_open = min(wall_open, allowed)
+                else:
+                    names.append(name)
+            elif capped:
+                wall_open = min(wall_open, self._sent_wall.get(name, -math.inf)
+                                + self.interval_us[name] * 1e-6 / cap)
+            next_us = min(next_us, due)
+            if not capped:
+                next_free_us = min(next_free_us, due)
+        self._next_us, self._next_free_us = next_us, next_free_us
+        self._wall_open = wall_open
         return names
 
     def send(self, names: list[str], snapshot: telemetry.Snapshot) -> None:
@@ -117,6 +152,7 @@ class Stream:
         if name is None:
             return mavlink2.MAV_RESULT_UNSUPPORTED
         self.requested.discard(name)
+        self._reopen()
         if interval_us == -1:
             self.interval_us.pop(name, None)
             self.due_us.pop(name, None)

@@ -80,3 +80,21 @@ def test_a_rate_asked_for_by_set_message_interval_is_never_capped():
         link.close()
         rx.close()
 
+
+
+def test_a_cap_lifted_mid_run_lets_every_message_through_from_the_next_tick():
+    rx, link = pair()
+    clock = WallClock()
+    try:
+        s = Stream(link, {"ATTITUDE": 50.0}, 4.0, clock)
+        run(s, clock, 1.0, 16.0)
+        assert 10 <= received(rx)["ATTITUDE"] <= 14       # 4 × 50 per wall second, 1/16 s
+        s.wall_cap = 0.0            # QS_TLM_API_WCAP set to 0 while held messages wait
+        for k in range(250, 500):   # the second simulated second
+            clock.t += 0.004 / 16.0
+            s.emit(snapshot(time_us=4000 * (k + 1)))
+            link.flush()
+        assert received(rx)["ATTITUDE"] == 50
+    finally:
+        link.close()
+        rx.close()
