@@ -1248,9 +1248,6 @@ class AutopilotNode:
             while not self.stop_requested:
                 if lockstep and self.logs.recorder.behind:
                     self.logs.recorder.catch_up(timeout_s=LOG_CATCH_UP_S)
-                timeout = 0.05 if hal_fd is not None else 0.001
-                if self.gcs.has_pending or self.api.has_pending or self.logs.busy:
-                    timeout = min(timeout, MavlinkUdp.COALESCE_S)  # telemetry or a log waits
                 if self._spin_s > 0.0 and self._spin_for_sim():
                     # Lockstep at speed: the next sensor message is due soon, so poll, don't
                     # sleep; and serve the ground-station side (sockets, transfer timers,
@@ -1261,6 +1258,10 @@ class AutopilotNode:
                         continue
                     last_service = now
                     timeout = 0.0
+                else:
+                    timeout = 0.05 if hal_fd is not None else 0.001
+                    if self.gcs.has_pending or self.api.has_pending or self.logs.busy:
+                        timeout = min(timeout, MavlinkUdp.COALESCE_S)  # telemetry or a log waits
                 ready, _, _ = select.select(socks, [], [], timeout)
                 if hal_fd in ready if hal_fd is not None else hal.readable():
                     self._receive_sensors()

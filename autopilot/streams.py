@@ -9,9 +9,11 @@ not: measured 40 µs of a 250 µs tick, 16.5× real time). So a stream may be ca
 (``wall_cap``, QS_TLM_API_WCAP for the API link): a default-rate message goes out at most
 ``wall_cap`` × its rate per wall second — never binding at --speed 1, a quarter of its
 simulated-time rate at 16× with the default cap 4. HEARTBEAT (1 Hz, it carries mode and
-arming) and a rate asked for with SET_MESSAGE_INTERVAL are never capped: whoever asked wants that many samples per simulated second (the tuning
-flights take ATTITUDE at every IMU sample). The GCS link is not capped (its default set is
-57 messages per simulated second). The wall clock is read only for this, as a link timer.
+arming) and a rate asked for with SET_MESSAGE_INTERVAL are never capped: whoever asked wants
+that many samples per simulated second (the tuning flights take ATTITUDE at every IMU sample).
+The GCS link is not capped (its default set is 57 messages per simulated second). The wall
+clock is read only for this, as a link timer; a message the cap held goes out at the first tick
+the cap lets it (``any_due`` gates the ticks on which every due message would be held).
 """
 from __future__ import annotations
 
