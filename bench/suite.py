@@ -4,8 +4,9 @@ machine and printed as one table, each against a stated baseline.
 Sections (each measured by its own bench/ script, which also runs alone):
 - mission: real-time factor of the standard 120 s mission (bench/bench_120s.plan) per
   controller, lockstep ``--speed max``, EKF on, a ground station connected (bench/flight.py);
-  the PID's flown three times, its median flight standing for it (with the lowest and highest
-  beside it), and once more with both processes on one core;
+  the PID's and the composite's flown three times each, in turns, the median flight standing
+  for each (the lowest and highest beside it), and the PID once more with both processes on
+  one core;
 - budget: the autopilot's compute per loop, p50 / p99 against the loop's period, from the
   same flights (the table the autopilot prints at exit; bench/timing_budget.py);
 - telemetry: what the connected ground station received during the PID flight, per simulated
@@ -49,7 +50,9 @@ TICK_US = 1e6 / TICK_HZ
 # Issue #11's speed targets on a 2-core machine (lockstep over UDP, EKF on).
 RTF_TARGETS = {"pid": 25.0, "composite": 10.0, "nmpc": 2.0}
 FLEET_COUNTS = (1, 2, 4, 8)
-PID_FLIGHTS = 3
+# Flights per controller whose median flight stands for it: one flight moves by ±10 % on a
+# shared VM, and the PID's and the composite's targets are the ones near their figures.
+MISSION_FLIGHTS = {"pid": 3, "composite": 3, "nmpc": 1}
 
 
 def row(section: str, name: str, values, unit: str, baseline: str, ratios, ratio_unit: str,
@@ -63,12 +66,17 @@ def row(section: str, name: str, values, unit: str, baseline: str, ratios, ratio
 
 def mission_rows(quick: bool) -> tuple[list[dict], dict]:
     plan = mission.load(quick)
-    flights = {name: fly_plan(plan, ctrl) for name, ctrl in CONTROLLERS}
-    # The PID flight, against the target that is hardest to meet, is flown PID_FLIGHTS times
-    # and its median flight stands for it: one flight moves by ±10 % on a shared VM.
-    pid = [flights["pid"]] + [fly_plan(plan, 0) for _ in range(0 if quick else PID_FLIGHTS - 1)]
-    pid.sort(key=lambda f: f["rtf"])
-    flights["pid"] = pid[len(pid) // 2]
+    runs = {name: [] for name, _ in CONTROLLERS}
+    # Round after round, each controller in turn: a slow minute on this shared VM then falls
+    # on every controller alike, not on all the flights of one.
+    for k in range(1 if quick else max(MISSION_FLIGHTS.values())):
+        for name, ctrl in CONTROLLERS:
+            if k < MISSION_FLIGHTS[name]:
+                runs[name].append(fly_plan(plan, ctrl))
+    flights = {}
+    for name, done in runs.items():
+        done.sort(key=lambda f: f["rtf"])
+        flights[name] = done[len(done) // 2]
     one_core = fly_plan(plan, 0, cores={0})
     rows = []
     for name, ctrl in CONTROLLERS:
@@ -76,11 +84,15 @@ def mission_rows(quick: bool) -> tuple[list[dict], dict]:
         rows.append(row("mission", f"{name} (QS_CTRL {ctrl}), {flights[name]['sim_s']:.0f} s "
                         "simulated", [r], "sim s/wall s", "real time", [r], "×",
                         f"≥ {goal:g}×", r >= goal))
-    low, high = pid[0]["rtf"], pid[-1]["rtf"]
-    n = f"{len(pid)} flight" + ("s" if len(pid) > 1 else "")
-    rows.append(row("mission", f"pid, lowest / highest of {n} (median above)",
-                    [low, high], "sim s/wall s", "pid median",
-                    [low / flights["pid"]["rtf"], high / flights["pid"]["rtf"]], "×"))
+    for name, _ in CONTROLLERS:
+        done = runs[name]
+        if MISSION_FLIGHTS[name] < 2:
+            continue
+        low, high, median = done[0]["rtf"], done[-1]["rtf"], flights[name]["rtf"]
+        n = f"{len(done)} flight" + ("s" if len(done) > 1 else "")
+        rows.append(row("mission", f"{name}, lowest / highest of {n} (median above)",
+                        [low, high], "sim s/wall s", f"{name} median",
+                        [low / median, high / median], "×"))
     r = one_core["rtf"]
     rows.append(row("mission", "pid, both processes on one core", [r], "sim s/wall s",
                     "pid unpinned", [r / flights["pid"]["rtf"]], "×"))
