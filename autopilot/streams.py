@@ -92,8 +92,8 @@ class Stream:
         # The gates ``any_due`` checks, open until ``due`` has run: the earliest due time of
         # any message, of one the cap never holds, and the wall time the cap first lets one
         # through. Above real time most ticks that reach a due time find every due message
-        # held by the cap; the gates answer those with two comparisons instead of a pass
-        # over the whole set.
+        # held by the cap; the gates answer those with two comparisons instead of a walk
+        # through the whole set.
         self._next_us = self._next_free_us = 0
         self._wall_open = -math.inf
 
