@@ -27,6 +27,8 @@ MAV_AUTOPILOT_INVALID = 8
 MAV_COMP_ID_MISSIONPLANNER = 190
 MAV_RESULT_IN_PROGRESS = 5
 HEARTBEAT_PERIOD_S = 1.0   # MAVLink's recommended 1 Hz; vehicles time a GCS out after a few s
+HELLO_PERIOD_S = 0.1       # ``connect``: hellos this often …
+HELLO_FOR_S = 1.0          # … for this long while no vehicle has answered yet
 
 
 _default_signing_key: bytes | None = None
@@ -152,8 +154,9 @@ def _is_vehicle(m) -> bool:
 def connect(url: str, timeout_s: float = 10.0, source_system: int = 255,
             source_component: int = MAV_COMP_ID_MISSIONPLANNER,
             target_system: int | None = None, signing_key: bytes | None = None) -> Link:
-    """Open ``url`` and wait up to ``timeout_s`` for a vehicle's HEARTBEAT (sending ours at 1 Hz,
-    which is how a vehicle on a ``udpout`` link learns where to answer). ``signing_key``: 32
+    """Open ``url`` and wait up to ``timeout_s`` for a vehicle's HEARTBEAT (sending ours, which
+    is how a vehicle on a ``udpout`` link learns where to answer: ten a second for the first
+    second, then at 1 Hz). ``signing_key``: 32
     bytes to sign with (default the one given to ``use_signing_key``, if any)."""
     device, binds = pymavlink_device(url)
     try:
@@ -174,8 +177,19 @@ def connect(url: str, timeout_s: float = 10.0, source_system: int = 255,
             raise LinkError(f"a MAVLink signing key has 32 bytes, got {len(key)}")
         conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=lambda mav, mid: True)
     link = Link(conn, url)
-    hb = link.recv("HEARTBEAT", timeout_s, lambda m: _is_vehicle(m) and (
-        target_system is None or m.get_srcSystem() == target_system))
+    # For the first HELLO_FOR_S, a hello every HELLO_PERIOD_S, then the usual 1 Hz: a vehicle
+    # that is still starting misses the first one, and on a udpin link it learns where to
+    # answer only from us (at 1 Hz that cost every start up to a second of waiting).
+    started = time.monotonic()
+    deadline = started + timeout_s
+    hb = None
+    while hb is None and (remaining := deadline - time.monotonic()) > 0:
+        fast = time.monotonic() - started < HELLO_FOR_S
+        if fast:
+            link._next_heartbeat = 0.0
+        hb = link.recv("HEARTBEAT", min(remaining, HELLO_PERIOD_S) if fast else remaining,
+                       lambda m: _is_vehicle(m)
+                       and (target_system is None or m.get_srcSystem() == target_system))
     if hb is None:
         link.close()
         who = f"system {target_system}" if target_system is not None else "a vehicle"

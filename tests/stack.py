@@ -54,10 +54,14 @@ class Vehicle:
 
     # ---- receiving ------------------------------------------------------------------------
     def pump(self) -> None:
-        """Read everything waiting on both links; say hello once a wall second so both answer."""
-        if time.monotonic() - self._hello_at > min(1.0, self.heartbeat_period_s):
+        """Read everything waiting on both links; say hello once a wall second so both answer
+        (ten times a second until the vehicle first has: one starting up misses the first)."""
+        heard = "HEARTBEAT" in self.last
+        period = min(1.0, self.heartbeat_period_s) if heard else 0.1
+        if time.monotonic() - self._hello_at > period:
             self._hello_at = time.monotonic()
-            if self.heartbeats and time.monotonic() - self._gcs_hb_at >= self.heartbeat_period_s:
+            if self.heartbeats and (not heard or time.monotonic() - self._gcs_hb_at
+                                    >= self.heartbeat_period_s):
                 self._gcs_hb_at = time.monotonic()
                 self.gcs.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             self.ctl.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)

@@ -63,13 +63,30 @@ def test_connect_over_tcp():
         assert link.target_system == PEER_SYSID
 
 
-def test_no_heartbeat_is_a_clear_error_and_we_heartbeat_at_1_hz_meanwhile():
-    with LoopbackTestPeer(heartbeat_after_s=3600) as silent:
+class HeartbeatClock(LoopbackTestPeer):
+    """A silent peer that notes when each of the client's heartbeats arrived."""
+
+    def __init__(self, **kwargs):
+        self.heartbeat_times: list[float] = []
+        super().__init__(**kwargs)
+
+    def handle(self, msg) -> None:
+        if msg.get_type() == "HEARTBEAT":
+            self.heartbeat_times.append(time.monotonic())
+
+
+def test_no_heartbeat_is_a_clear_error_and_we_hello_fast_for_a_second_then_at_1_hz():
+    with HeartbeatClock(heartbeat_after_s=3600) as silent:
         started = time.monotonic()
-        with pytest.raises(LinkError, match=rf"no HEARTBEAT .* on {silent.url} within 1.5 s"):
-            connect(silent.url, timeout_s=1.5)
-        assert 1.4 < time.monotonic() - started < 2.5
-        assert len(silent.of_type("HEARTBEAT")) == 2        # at t = 0 and t = 1 s
+        with pytest.raises(LinkError, match=rf"no HEARTBEAT .* on {silent.url} within 3 s"):
+            connect(silent.url, timeout_s=3.0)
+        assert 2.9 < time.monotonic() - started < 4.0
+        at = [t - started for t in silent.heartbeat_times]
+    # A vehicle just starting misses the first hello: ten a second while it may be starting,
+    # then MAVLink's 1 Hz.
+    fast, slow = [t for t in at if t < 1.0], [t for t in at if t >= 1.0]
+    assert len(fast) >= 8 and all(b - a < 0.3 for a, b in zip(fast, fast[1:])), at
+    assert 1 <= len(slow) <= 3 and all(b - a > 0.9 for a, b in zip(slow, slow[1:])), at
 
 
 def test_refused_tcp_connection_is_a_link_error():
