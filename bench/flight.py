@@ -18,7 +18,9 @@ from __future__ import annotations
 import io
 import os
 import re
+import shutil
 import sys
+import tempfile
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -117,11 +119,13 @@ def exit_figures(text: str) -> dict:
 
 
 def fly_plan(plan: MissionPlan, controller: int = 0, cores: set[int] | None = None,
-             params: dict | None = None) -> dict:
+             params: dict | None = None, flight_log: bool = False) -> dict:
     """Fly ``plan`` with QS_CTRL ``controller`` on a fresh stack; the figures (see the module
-    docstring). Raises SitlError if the mission does not complete."""
+    docstring). ``flight_log``: the autopilot records its MCAP flight log (into a temporary
+    directory, removed after). Raises SitlError if the mission does not complete."""
+    log_dir = tempfile.mkdtemp(prefix="quadsitl-bench-log-") if flight_log else None
     v = BenchVehicle(SitlConfig(controller=controller, params=dict(params or {}),
-                                instance=bench_instance()), cores=cores)
+                                instance=bench_instance(), log_dir=log_dir), cores=cores)
     try:
         v.start()
         watch = LinkWatch(v.link.conn)
@@ -129,6 +133,8 @@ def fly_plan(plan: MissionPlan, controller: int = 0, cores: set[int] | None = No
                                  timeout_s=FLIGHT_TIMEOUT_S, observer=watch)
     finally:
         v.stop()
+        if log_dir is not None:
+            shutil.rmtree(log_dir, ignore_errors=True)
     if not result.completed or result.armed_wall_s is None or result.end_boot_ms is None:
         raise SitlError(f"QS_CTRL {controller}: the mission did not complete: {result.reason}\n"
                         f"{v.exit_text[-3000:]}")

@@ -6,7 +6,7 @@ Sections (each measured by its own bench/ script, which also runs alone):
   controller, lockstep ``--speed max``, EKF on, a ground station connected (bench/flight.py);
   the PID's and the composite's flown three times each, in turns, the median flight standing
   for each (the lowest and highest beside it), and the PID once more with both processes on
-  one core;
+  one core and once recording its flight log;
 - budget: the autopilot's compute per loop, p50 / p99 against the loop's period, from the
   same flights (the table the autopilot prints at exit; bench/timing_budget.py);
 - telemetry: what the connected ground station received during the PID flight, per simulated
@@ -78,6 +78,7 @@ def mission_rows(quick: bool) -> tuple[list[dict], dict]:
         done.sort(key=lambda f: f["rtf"])
         flights[name] = done[len(done) // 2]
     one_core = fly_plan(plan, 0, cores={0})
+    logged = fly_plan(plan, 0, flight_log=True)
     rows = []
     for name, ctrl in CONTROLLERS:
         r, goal = flights[name]["rtf"], RTF_TARGETS[name]
@@ -96,7 +97,10 @@ def mission_rows(quick: bool) -> tuple[list[dict], dict]:
     r = one_core["rtf"]
     rows.append(row("mission", "pid, both processes on one core", [r], "sim s/wall s",
                     "pid unpinned", [r / flights["pid"]["rtf"]], "×"))
-    return rows, flights | {"pid one core": one_core}
+    r = logged["rtf"]
+    rows.append(row("mission", "pid, recording its flight log (--log-dir)", [r],
+                    "sim s/wall s", "pid without", [r / flights["pid"]["rtf"]], "×"))
+    return rows, flights | {"pid one core": one_core, "pid logged": logged}
 
 
 def budget_rows(flights: dict) -> list[dict]:

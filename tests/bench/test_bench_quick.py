@@ -71,6 +71,9 @@ def test_quick_bench_reports_every_row_with_finite_figures_and_ratios(tmp_path):
     one_core = by_name(rows, "mission", "pid, both processes on one core")
     pid = by_name(rows, "mission", "pid (QS_CTRL")
     assert one_core["ratios"][0] == pytest.approx(one_core["values"][0] / pid["values"][0])
+    logged = by_name(rows, "mission", "pid, recording its flight log")
+    assert logged["values"][0] > 0
+    assert logged["ratios"][0] == pytest.approx(logged["values"][0] / pid["values"][0])
     for name in ("pid", "composite"):    # flown three times, the median standing; quick: once
         median = by_name(rows, "mission", f"{name} (QS_CTRL")["values"][0]
         spread = by_name(rows, "mission", f"{name}, lowest / highest of 1 flight")
