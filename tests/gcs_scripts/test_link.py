@@ -86,7 +86,7 @@ def test_no_heartbeat_is_a_clear_error_and_we_hello_fast_for_a_second_then_at_1_
     # then MAVLink's 1 Hz.
     fast, slow = [t for t in at if t < 1.0], [t for t in at if t >= 1.0]
     assert len(fast) >= 8 and all(b - a < 0.3 for a, b in zip(fast, fast[1:])), at
-    assert 1 <= len(slow) <= 3 and all(b - a > 0.9 for a, b in zip(slow, slow[1:])), at
+    assert len(slow) in (1, 2, 3) and all(b - a > 0.9 for a, b in zip(slow, slow[1:])), at
 
 
 def test_refused_tcp_connection_is_a_link_error():
