@@ -89,9 +89,10 @@ class Link:
     def source_system(self) -> int:
         return self.conn.source_system
 
-    def heartbeat_if_due(self) -> None:
+    def heartbeat_if_due(self, now_due: bool = False) -> None:
+        """Our GCS heartbeat once per HEARTBEAT_PERIOD_S (``now_due``: now, whatever the last)."""
         now = time.monotonic()
-        if now >= self._next_heartbeat:
+        if now_due or now >= self._next_heartbeat:
             self._next_heartbeat = now + HEARTBEAT_PERIOD_S
             self.conn.mav.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
@@ -156,8 +157,8 @@ def connect(url: str, timeout_s: float = 10.0, source_system: int = 255,
             target_system: int | None = None, signing_key: bytes | None = None) -> Link:
     """Open ``url`` and wait up to ``timeout_s`` for a vehicle's HEARTBEAT (sending ours, which
     is how a vehicle on a ``udpout`` link learns where to answer: ten a second for the first
-    second, then at 1 Hz). ``signing_key``: 32
-    bytes to sign with (default the one given to ``use_signing_key``, if any)."""
+    second, then at 1 Hz). ``signing_key``: 32 bytes to sign with (default the one given to
+    ``use_signing_key``, if any)."""
     device, binds = pymavlink_device(url)
     try:
         # No dialect argument: that would switch pymavlink's process-wide module (and MAVLink 1
@@ -180,16 +181,17 @@ def connect(url: str, timeout_s: float = 10.0, source_system: int = 255,
     # For the first HELLO_FOR_S, a hello every HELLO_PERIOD_S, then the usual 1 Hz: a vehicle
     # that is still starting misses the first one, and on a udpin link it learns where to
     # answer only from us (at 1 Hz that cost every start up to a second of waiting).
+    def ours(m) -> bool:
+        return _is_vehicle(m) and (target_system is None or m.get_srcSystem() == target_system)
+
     started = time.monotonic()
     deadline = started + timeout_s
     hb = None
     while hb is None and (remaining := deadline - time.monotonic()) > 0:
         fast = time.monotonic() - started < HELLO_FOR_S
         if fast:
-            link._next_heartbeat = 0.0
-        hb = link.recv("HEARTBEAT", min(remaining, HELLO_PERIOD_S) if fast else remaining,
-                       lambda m: _is_vehicle(m)
-                       and (target_system is None or m.get_srcSystem() == target_system))
+            link.heartbeat_if_due(now_due=True)
+        hb = link.recv("HEARTBEAT", min(remaining, HELLO_PERIOD_S) if fast else remaining, ours)
     if hb is None:
         link.close()
         who = f"system {target_system}" if target_system is not None else "a vehicle"
