@@ -23,7 +23,12 @@ def test_heartbeat_says_px4_quadrotor_in_hold_and_standby(vehicle_factory):
 
 def test_prearm_bit_and_arming_wait_for_the_estimator_and_gps(vehicle_factory):
     v = vehicle_factory(sim_args=("--param", "SIM_GPS_DISABLE=1"))
-    status = v.wait_message("SYS_STATUS")
+    # A station can hear the vehicle before its barometer has settled; arm only once every
+    # sensor but the GPS reports healthy, so that the GPS is what refuses it.
+    others = (MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+              | MAV.MAV_SYS_STATUS_SENSOR_3D_MAG | MAV.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE)
+    status = v.wait_message(
+        "SYS_STATUS", lambda m: m.onboard_control_sensors_health & others == others)
     bit = MAV.MAV_SYS_STATUS_PREARM_CHECK
     assert status.onboard_control_sensors_present & bit
     assert not status.onboard_control_sensors_health & bit
