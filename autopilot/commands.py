@@ -48,6 +48,7 @@ class CommandHandler:
             mavlink2.MAV_CMD_DO_SET_MODE: self._do_set_mode,
             MAV_CMD_DO_SET_STANDARD_MODE: self._do_set_standard_mode,
             mavlink2.MAV_CMD_MISSION_START: self._mission_start,
+            mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT: self._do_set_mission_current,
             mavlink2.MAV_CMD_DO_REPOSITION: self._do_reposition,
             mavlink2.MAV_CMD_DO_CHANGE_SPEED: self._do_change_speed,
             mavlink2.MAV_CMD_DO_SET_HOME: self._do_set_home,
@@ -165,6 +166,10 @@ class CommandHandler:
 
     def _mission_start(self, m, p, link) -> Outcome:
         return self.node.switch_mode(FlightMode.MISSION, first_item=int(p[0]))
+
+    def _do_set_mission_current(self, m, p, link) -> Outcome:
+        # param1: the item (−1: keep it), param2 = 1: reset the mission (its jump counters).
+        return self.node.set_mission_current(int(p[0]), reset=p[1] == 1.0)
 
     def _do_reposition(self, m, p, link, frame) -> Outcome:
         n = self.node

@@ -129,6 +129,10 @@ class MissionExecutor:
         if self.point is not None:
             self._begin_item()
 
+    def reset_jumps(self) -> None:
+        """Every DO_JUMP's repeats from the start again (a mission reset by the operator)."""
+        self._jump_counts.clear()
+
     @property
     def taking_off(self) -> bool:
         return self.phase in ("climb", "takeoff")

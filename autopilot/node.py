@@ -1037,6 +1037,24 @@ class AutopilotNode:
             self._log_mission_plan()
         self._fence_changed()
 
+    def set_mission_current(self, seq: int, reset: bool = False) -> Outcome:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: the same as MISSION_SET_CURRENT, acknowledged
+        (FAILED out of range, "including if there is no mission item"), with MISSION_CURRENT
+        after the ACK. ``seq`` −1 keeps the current item; ``reset`` also starts the DO_JUMP
+        counters again. Never changes the mode (the spec)."""
+        store = self.mission_store
+        if seq == -1:
+            seq = store.current_seq
+        if not store.set_current(seq):
+            return Outcome(Result.FAILED, f"Mission: set current {seq} not in list of "
+                                          f"{store.count(mi.MISSION_TYPE_MISSION)}")
+        ex = self.navigator.mission
+        if reset and ex is not None:
+            ex.reset_jumps()
+        self._mission_current_changed(seq)
+        return Outcome(Result.ACCEPTED,
+                       follow_up=(self.mission_protocol.mission_current_message(),))
+
     def _mission_current_changed(self, seq: int) -> None:
         """MISSION_SET_CURRENT while flying the mission: go on with that item (as PX4; it is
         how an operator moves on from NAV_LOITER_UNLIM)."""

@@ -134,9 +134,15 @@ def test_a_client_sees_the_recorded_topics_and_a_3d_scene_that_follows_the_climb
     frames = {(tf["parent_frame_id"], tf["child_frame_id"])
               for _, m in client.received(topics.TF)[-20:] for tf in m["transforms"]}
     assert {("map", "ned"), ("ned", "base_link_frd"), ("ned", "truth_frd")} <= frames
-    # The flown path: a line from the ground up to the hover.
-    line = client.received(topics.VEHICLE_PATH)[-1][1]["entities"][0]["lines"][0]["points"]
-    assert len(line) >= 5 and -min(p["z"] for p in line) - poses[0][1] > 2.5
+    # The flown path: a line from the ground up to the hover. It is sent a few times a wall
+    # second, whatever the speed: on a fast host the climb takes less than that period.
+    def path_line():
+        paths = client.received(topics.VEHICLE_PATH)
+        return paths[-1][1]["entities"][0]["lines"][0]["points"] if paths else []
+
+    v.wait(lambda: -min((p["z"] for p in path_line()), default=0.0) - poses[0][1] > 2.5,
+           10, "a flown path up to the hover")
+    assert len(path_line()) >= 5
     assert any("armed" in e["text"].lower() for _, e in client.received(topics.EVENTS))
     # Log time is simulated time and never runs backwards on the connection.
     times = client.log_times()

@@ -98,15 +98,26 @@ def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn,
         mission = os.path.join(REPO, "mission_files", "seed001_square.waypoints")
         mp.send(f"wp load {mission}")
         mp.expect("Sent all", 60)
+        # MAVProxy sends the file's row 0, the home row, as item 0: a waypoint at the ground's
+        # altitude (AMSL). Flown, it puts the vehicle down wherever the height estimate has
+        # drifted to, after minutes on the ground at max speed while MAVProxy fetched
+        # parameters. A PX4 pilot using MAVProxy starts at the take-off, as QGroundControl
+        # would (it never uploads the home row).
+        mark = len(watcher.log)
+        mp.send("wp set 1")
+        watcher.wait_message("MISSION_CURRENT", lambda m: m.seq == 1, since=mark)
         watcher.wait_prearm_ok()
-        mp.send("arm throttle")
-        watcher.wait(lambda: watcher.armed, 30, "armed by MAVProxy")
         # MAVProxy 1.8.75's "mode MISSION" fails client-side for PX4 ("required argument is not
         # a float": it passes pymavlink's PX4 mode tuple as a number); its generic command
-        # sender sends the same DO_SET_MODE PX4's mode mapping describes.
+        # sender sends the same DO_SET_MODE PX4's mode mapping describes. The mode goes first
+        # and arming starts the mission, as with PX4: armed on the ground in Hold, the vehicle
+        # disarms itself after COM_DISARM_PRFLT (10 s), which at max speed is a fraction of
+        # the wall second MAVProxy's console may take to send the next command.
         mp.send("long DO_SET_MODE 1 4 4")
         watcher.wait(lambda: watcher.custom_mode == FlightMode.MISSION.custom_mode, 30,
                      "MISSION mode set by MAVProxy")
+        mp.send("arm throttle")
+        watcher.wait(lambda: watcher.armed, 30, "armed by MAVProxy")
         reached = set()
 
         def done():

@@ -1,6 +1,6 @@
 """MAVSDK's Offboard plugin (the `mavsdk` package's native binding) flies a 5 m square by position
 and a circle by velocity; when MAVSDK goes away the stream stops and PX4's offboard-loss
-failsafe follows within COM_OF_LOSS_T + 0.5 s (wall time: the link clock decides at max speed).
+failsafe follows within COM_OF_LOSS_T + 0.5 s (wall time: the link clock decides).
 A pymavlink ground station watches modes, texts and ground truth."""
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ ALT_M = 5.0
 SQUARE_M = 5.0
 RADIUS_M, SPEED_MPS = 5.0, 2.0
 LOSS_S = 1.0
+SPEED = 10      # simulated seconds per wall second (see the test)
 
 
 async def pumping(v: Vehicle):
@@ -104,7 +105,10 @@ async def fly(v: Vehicle) -> dict:
 
 
 def test_mavsdk_offboard_square_by_position_circle_by_velocity_and_loss_failsafe(vehicle_factory):
-    v = vehicle_factory(ap_args=("--param", f"COM_OF_LOSS_T={LOSS_S}"))
+    # The circle's setpoints stream at 50 Hz of wall time, as a script's would: at a bounded
+    # speed they come five times a simulated second whatever the host. At max speed a fast host
+    # (40× and more) saw one a simulated second and the circle only in a score of samples.
+    v = vehicle_factory(ap_args=("--param", f"COM_OF_LOSS_T={LOSS_S}"), speed=str(SPEED))
     r = asyncio.run(fly(v))
     for target, reached in r["corners"]:
         assert math.dist(target, reached[:2]) < 0.3

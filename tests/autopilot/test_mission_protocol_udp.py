@@ -602,6 +602,32 @@ def test_set_current_is_answered_with_mission_current_and_shows_in_the_download(
     assert [m.current for m in g.download(0)] == [0, 0, 0, 0, 1] + [0] * 8
 
 
+def test_do_set_mission_current_is_acknowledged_and_out_of_range_fails(ap):
+    """MAV_CMD_DO_SET_MISSION_CURRENT (what MAVProxy's "wp set" sends): the current item
+    moves and MISSION_CURRENT follows the ACK; −1 keeps the item; out of range is FAILED and
+    the current item stays (the spec)."""
+    g = ap.gcs
+    items = rich_mission()
+    g.upload_ok(items)
+
+    def command(seq, reset=0.0):
+        mark = len(g.log)
+        g.conn.mav.command_long_send(ap.sysid, 1, MAV.MAV_CMD_DO_SET_MISSION_CURRENT, 0,
+                                     seq, reset, 0, 0, 0, 0, 0)
+        ack = g.wait(lambda m: m.get_type() == "COMMAND_ACK"
+                     and m.command == MAV.MAV_CMD_DO_SET_MISSION_CURRENT, 5.0)
+        assert ack is not None
+        return ack.result, mark
+
+    result, mark = command(3)
+    assert result == MAV.MAV_RESULT_ACCEPTED
+    cur = g.wait(lambda m: m.get_type() == "MISSION_CURRENT" and g.log.index(m) >= mark, 5.0)
+    assert cur is not None and (cur.seq, cur.total) == (3, len(items))
+    assert command(-1, reset=1.0)[0] == MAV.MAV_RESULT_ACCEPTED
+    assert command(len(items))[0] == MAV.MAV_RESULT_FAILED
+    assert [m.current for m in g.download(0)] == [0, 0, 0, 1] + [0] * 9
+
+
 def test_legacy_mission_request_is_answered_with_mission_item_int(ap):
     g = ap.gcs
     g.upload_ok(rich_mission())

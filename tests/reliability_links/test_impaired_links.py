@@ -121,7 +121,11 @@ class RadioGcs:
 
 
 def test_hover_rides_out_a_3_s_outage_and_a_long_one_trips_the_link_loss_failsafe(spawn):
-    pair = start_pair(spawn, ap_args=("--param", "NAV_DLL_ACT=1", "--param", "COM_DL_LOSS_T=5"))
+    # The outages and the loss timer run on wall time (link timers); at a bounded speed they
+    # are a bounded stretch of flight. At max speed a fast host (40×) hovered seven simulated
+    # minutes through them, long enough for the height estimate to drift a metre.
+    pair = start_pair(spawn, ap_args=("--param", "NAV_DLL_ACT=1", "--param", "COM_DL_LOSS_T=5"),
+                      speed="4")
     v = pair.vehicle
     # The test watches on a clean link that is no ground station (no GCS heartbeat of its own:
     # a companion computer's); the operator's station is behind the proxy.
