@@ -47,6 +47,9 @@ _encode = json.JSONEncoder(separators=(",", ":"), check_circular=False,
 
 def _null_non_finite(s: str) -> str:
     # JSON has neither NaN nor infinities; our templates' keys never contain these words.
+    # Nearly every message is all finite: four scans instead of seven copies.
+    if "nan" not in s and "inf" not in s and "NaN" not in s and "Infinity" not in s:
+        return s
     return (s.replace("-Infinity", "null").replace("Infinity", "null").replace("NaN", "null")
             .replace("-inf", "null").replace("inf", "null").replace("-nan", "null")
             .replace("nan", "null"))
