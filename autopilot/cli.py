@@ -8,6 +8,7 @@ from autopilot.flightlog.recorder import LOG_QUEUE_ITEMS
 from autopilot.node import ApConfig, AutopilotNode
 from quadsitl.airframe import AirframeError, available_airframes
 from quadsitl.cliargs import parse_param, stop_on_signals
+from quadsitl.lifetime import exit_with_launcher
 from quadsitl.paramspec import ParamError
 from quadsitl.perf import format_budget_table
 
@@ -82,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    exit_with_launcher()
     try:
         node = AutopilotNode(ApConfig(instance=args.instance, airframe=args.airframe, sim=args.sim,
                                       gcs_bind=args.gcs_bind, gcs_remote=args.gcs_remote,

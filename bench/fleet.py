@@ -26,6 +26,7 @@ from bench.flight import BENCH_FIRST_INSTANCE, BENCH_INSTANCES  # noqa: E402
 from gcs_scripts.link import LinkError, connect  # noqa: E402
 from gcs_scripts.sitl import SitlError, SitlVehicle  # noqa: E402
 from quadsitl.fly import SimControl  # noqa: E402
+from quadsitl.lifetime import child_env  # noqa: E402
 from quadsitl.ports import instance_ports, port_free  # noqa: E402
 
 NAN = float("nan")
@@ -71,7 +72,8 @@ def start_fleet(n: int, first: int, storage_dir: str, out, pinned: bool
         cpus = sorted(os.sched_getaffinity(0))
         groups = [(["taskset", "-c", str(cpus[k % len(cpus)])], ["--instance", str(first + k)])
                   for k in range(n)]
-    return [subprocess.Popen(pin + run + args, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
+    return [subprocess.Popen(pin + run + args, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+                             env=child_env())
             for pin, args in groups]
 
 

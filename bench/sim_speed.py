@@ -23,6 +23,7 @@ sys.path.insert(0, REPO)
 
 from bench.flight import bench_instance  # noqa: E402
 from quadsitl.airframe import load_airframe  # noqa: E402
+from quadsitl.lifetime import child_env  # noqa: E402
 from simulator.dynamics import IU_CMD, IU_EFF, Stepper, resting_state  # noqa: E402
 
 TICK_HZ = 250.0
@@ -56,7 +57,7 @@ def lockstep_round_trips_per_s(seconds: float, core: int | None) -> tuple[float,
     if core is not None:
         os.sched_setaffinity(0, {core})
     sim = subprocess.Popen(pin + [sys.executable, "-m", "simulator", "--instance", str(instance),
-                                  "--speed", "max", "--quiet"], cwd=REPO)
+                                  "--speed", "max", "--quiet"], cwd=REPO, env=child_env())
     mav = mavlink2.MAVLink(None, srcSystem=1 + instance, srcComponent=1)
     controls = [0.0] * 16
     trips = 0

@@ -26,6 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs_scripts.link import Link, LinkError, command_long, connect
 from quadsitl.fly import SimControl
+from quadsitl.lifetime import child_env
 from quadsitl.ports import instance_ports, port_free
 
 FIRST_INSTANCE = 40          # above what an operator runs by hand (0…)
@@ -93,7 +94,7 @@ class SitlVehicle:
         return ap, sim
 
     def start(self, timeout_s: float = 60.0) -> "SitlVehicle":
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = child_env(dict(os.environ, PYTHONUNBUFFERED="1"))
         for cmd in self.commands():   # the autopilot first: it binds, PX4 style
             self.procs.append(subprocess.Popen(cmd, stdout=self._out, stderr=subprocess.STDOUT,
                                                env=env))

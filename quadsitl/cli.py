@@ -13,6 +13,7 @@ from autopilot.control import CONTROLLER_NAMES
 from quadsitl.airframe import available_airframes
 from quadsitl.cliargs import parse_triple
 from quadsitl.cores import fleet_cores
+from quadsitl.lifetime import child_env, exit_with_launcher
 
 
 def _triple(text: str) -> str:
@@ -155,7 +156,7 @@ def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extr
         for cmd, extra, out in ((ap_cmd, ap_extra, ap_out), (sim_cmd, sim_extra, sim_out)):
             procs.append(subprocess.Popen(cmd + list(extra), stdout=out,
                                           stderr=None if out is None else subprocess.STDOUT,
-                                          preexec_fn=pin))
+                                          preexec_fn=pin, env=child_env()))
     except OSError:
         stop_processes(procs)
         raise
@@ -182,6 +183,7 @@ def stop_processes(procs: list[subprocess.Popen], timeout_s: float = 10.0,
 
 
 def run(args) -> int:
+    exit_with_launcher()
     procs: list[subprocess.Popen] = []
     cores = fleet_cores(args.count)
     for k in range(args.count):

@@ -6,6 +6,7 @@ import sys
 
 from quadsitl.airframe import AirframeError, available_airframes
 from quadsitl.cliargs import parse_param, parse_triple, stop_on_signals
+from quadsitl.lifetime import exit_with_launcher
 from quadsitl.paramspec import ParamError
 from simulator.node import DEFAULT_HOME, SimConfig, SimulatorNode
 from simulator.params import SimParamStore
@@ -101,6 +102,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    exit_with_launcher()
     try:
         node = SimulatorNode(config_from_args(args))
     except (AirframeError, ParamError, ValueError, OSError) as exc:

@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from quadsitl.lifetime import child_env
 from quadsitl.ports import instance_ports, port_free
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -42,7 +43,7 @@ class Proc:
         if args[:1] == ["taskset"]:
             cmd = [*args[:3], sys.executable, *args[3:]]
         self.popen = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, text=True)
+                                      stderr=subprocess.STDOUT, text=True, env=child_env())
 
     def stop(self, sig=None, timeout: float = 10.0) -> tuple[int, str]:
         if self.popen.poll() is None:

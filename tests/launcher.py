@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from quadsitl.lifetime import child_env
 from tests.conftest import REPO
 
 QUADSITL = ["-c", "import sys; from quadsitl.cli import main; sys.exit(main())"]
@@ -15,7 +16,7 @@ QUADSITL = ["-c", "import sys; from quadsitl.cli import main; sys.exit(main())"]
 def quadsitl(*args: str, timeout_s: float = 300.0) -> tuple[int, str, str]:
     """Run ``quadsitl ARGS``; on a test timeout SIGTERM lets it stop its own children."""
     p = subprocess.Popen([sys.executable, *QUADSITL, *args], cwd=REPO, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True, env=child_env())
     try:
         out, err = p.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:

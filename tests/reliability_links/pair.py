@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs_scripts.link import Link, LinkError, connect
+from quadsitl.lifetime import child_env
 from quadsitl.mission_item import MissionItem
 from tests.conftest import REPO, Proc, free_instance
 from tests.stack import MAV, Vehicle
@@ -85,7 +86,7 @@ class LoggedProc:
         self.args, self.log_path = args, log_path
         self._log = open(log_path, "w")
         self.popen = subprocess.Popen([sys.executable, *args], cwd=REPO, stdout=self._log,
-                                      stderr=subprocess.STDOUT, text=True)
+                                      stderr=subprocess.STDOUT, text=True, env=child_env())
 
     def output(self) -> str:
         return self.log_path.read_text()

@@ -1,0 +1,104 @@
+"""quadsitl.lifetime: vehicle processes end with the launcher that started them (a killed
+``quadsitl run`` leaves no lockstep pair flying on), and a process started by hand does not."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from quadsitl.lifetime import ENV, child_env, exit_with_launcher
+from tests.conftest import REPO, free_instance
+from tests.launcher import QUADSITL
+
+pytestmark = pytest.mark.integration
+
+
+def alive(pid: int) -> bool:
+    """Running, not a zombie (an orphan's reaper may be slow, or absent in a container)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                with open(f"/proc/{name}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid == pid:
+                out.append(int(name))
+    return out
+
+
+def wait_until(predicate, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_quadsitl_run_takes_its_autopilot_and_simulator_with_it():
+    i = free_instance()
+    run = subprocess.Popen([sys.executable, *QUADSITL, "run", "--instance", str(i)], cwd=REPO,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=child_env())
+    pair = []
+    try:
+        pair = wait_until(lambda: len(children(run.pid)) == 2 and children(run.pid), 30,
+                          "the autopilot and the simulator")
+        time.sleep(1.0)                         # both past their start, flying lockstep
+        assert all(alive(p) for p in pair)
+        run.kill()                              # SIGKILL: it cannot stop them itself
+        run.wait(10)
+        wait_until(lambda: not any(alive(p) for p in pair), 10, "both to stop with it")
+    finally:
+        for p in pair:
+            if alive(p):
+                os.kill(p, signal.SIGKILL)
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_process_whose_parent_is_not_the_named_launcher_outlives_its_parent():
+    """The variable inherited through a shell names a grandparent: the simulator's parent is
+    the shell, and the shell's end is no reason for the simulator to stop."""
+    i = free_instance()
+    sh = subprocess.Popen(["sh", "-c", f'"{sys.executable}" -m simulator --instance {i} '
+                                       f'--speed max --quiet; true'], cwd=REPO, env=child_env())
+    sim = []
+    try:
+        sim = wait_until(lambda: children(sh.pid), 30, "the simulator")
+        time.sleep(1.0)
+        sh.kill()
+        sh.wait(10)
+        time.sleep(1.0)
+        assert alive(sim[0]), "the simulator stopped with a shell it was never told about"
+    finally:
+        for p in sim:
+            if alive(p):
+                os.kill(p, signal.SIGTERM)
+        if sh.poll() is None:
+            sh.kill()
+            sh.wait()
+
+
+def test_without_the_variable_nothing_is_arranged(monkeypatch):
+    monkeypatch.delenv(ENV, raising=False)
+    assert exit_with_launcher() is False
+    monkeypatch.setenv(ENV, "not a pid")
+    assert exit_with_launcher() is False
