@@ -13,8 +13,10 @@ error the node turns into a STATUSTEXT (``take_error``), and tries again at the 
 Files: one per flight (``split="flight"``: arming opens one, disarming closes it, as PX4's
 default SDLOG_MODE) or one per run (``split="run"``: from construction to ``close``), named
 ``YYYY-MM-DD_HH-MM-SS_sys<N>.mcap`` by the UTC wall time at the start. The last ``preroll``
-datagrams and events before a file opens go into it (the arming command and its ACK come
-before the armed tick); the mission plan and the NED origin are written again into each file.
+datagrams and events before a file opens go into it at their own times (the arming command
+and its ACK come before the armed tick); the file's opening records (its log_start event, the
+NED origin and the mission plan, written again into each file) are stamped at the first of
+them, so log time never runs backwards in a file.
 
 Live view (``live``, a live_view.LiveView): every message made for the file goes to it as
 well, from this same writer thread — and, while no file is open (disarmed, or no ``log_dir``
@@ -244,7 +246,10 @@ class Recorder:
         self._recording = True
         self.active_path = path
         self.files += 1
-        self._queue.append((_START, path, t_us, reason, utc_s))
+        # The file begins where its pre-roll does: its first records are stamped then, so
+        # log time runs forward through the pre-roll into the flight.
+        t0_us = min(t_us, _item_time_us(self._preroll[0])) if self._preroll else t_us
+        self._queue.append((_START, path, t_us, reason, utc_s, t0_us))
         if self._preroll:
             # The live view had these when they happened: into the file only.
             self._queue.append((_MUTE, True))
@@ -350,7 +355,8 @@ class Recorder:
         elif kind == _MUTE:
             self._live_muted = item[1]
 
-    def _start_file(self, path: str, t_us: int, reason: str, utc_s: float) -> None:
+    def _start_file(self, path: str, t_us: int, reason: str, utc_s: float,
+                    t0_us: int) -> None:
         self._finish_file()
         self._file_wanted = True
         self._error = None
@@ -366,10 +372,16 @@ class Recorder:
                     "start_utc": datetime.fromtimestamp(utc_s, tz=timezone.utc)
                     .isoformat(timespec="seconds"), **self._metadata}
             self._file.add_metadata("quadsitl", meta)
-            self._write_event(t_us, "log_start", f"log started ({reason})" if reason
-                              else "log started", {"path": os.path.basename(path)})
-            self._write_origin(t_us)
-            self._write_plan()
+            # The file's own opening, stamped at its start: not for the live view, which had
+            # the origin and the plan when they came and has moved on in time since.
+            muted, self._live_muted = self._live_muted, True
+            try:
+                self._write_event(t0_us, "log_start", f"log started ({reason})" if reason
+                                  else "log started", {"path": os.path.basename(path)})
+                self._write_origin(t0_us)
+                self._write_plan(at_us=t0_us)
+            finally:
+                self._live_muted = muted
             self._file.flush(self._wall())  # the header and definitions are on disk at once
         except OSError as exc:
             self._failed_path = path
@@ -520,11 +532,13 @@ class Recorder:
         self._write_event(t_us, "origin", f"NED origin {lat:.7f}, {lon:.7f}, {alt:.2f} m",
                           {"lat_deg": lat, "lon_deg": lon, "alt_m": alt})
 
-    def _write_plan(self) -> None:
+    def _write_plan(self, at_us: int | None = None) -> None:
+        """The plan at ``at_us`` (a new file's start), else now (its upload, or the latest
+        time written if that was later)."""
         if self._plan is None or (self._file is None and not self._live_on()):
             return
         t_us, items, points = self._plan
-        t_us = max(t_us, self._last_t_us)
+        t_us = max(t_us, self._last_t_us) if at_us is None else at_us
         self._write(topics.MISSION_PLAN, t_us, encode.mission_plan(items, points))
         if points is not None:
             self._write(topics.MISSION_PATH, t_us, encode.path_poses(t_us * 1000, points))
@@ -544,6 +558,11 @@ class _Tick:
     branch: str
     solve_s: float | None
     cycle_s: float | None
+
+
+def _item_time_us(item: tuple) -> int:
+    """The log time of a queued datagram or event (the kinds the pre-roll keeps)."""
+    return item[3] if item[0] == _DGRAM else item[1]
 
 
 def _describe(exc: OSError) -> str:

@@ -81,10 +81,17 @@ def test_a_flight_is_logged_with_every_topic_monotonic_times_and_truth_matching(
     span_s = (est[-1][0] - est[0][0]) * 1e-9
     assert span_s > 10.0
     assert len(est) == pytest.approx(span_s * TICK_HZ, rel=0.02)    # one per control tick
-    # An actuator datagram at every tick (the datagrams kept from just before arming are
-    # stamped at the file's start).
-    out_times = {m.log_time_ns for m in log.by_topic("/mavlink/sim/out")}
+    # An actuator datagram at every tick.
+    out_times = {m.log_time_ns for m in log.by_topic("/mavlink/sim/out")
+                 if m.log_time_ns >= est[0][0]}
     assert len(out_times) == pytest.approx(len(est), rel=0.02)
+    # The datagrams kept from just before arming (the pre-roll) keep their own times: the
+    # arming command came before the first armed tick, the file begins with them.
+    arm = [t for t, d in log.decoded("/mavlink/gcs/in") if d["name"] == "COMMAND_LONG"]
+    assert arm and arm[0] < est[0][0]       # the first: arming (then take-off, land)
+    assert len({m.log_time_ns for m in log.messages if m.log_time_ns < est[0][0]}) > 20
+    stats = [d for _, d in log.decoded(topics.RECORDER_STATS)]
+    assert stats and all(d["time_regressions"] == 0 for d in stats)   # nothing clamped
     # Ground truth and the estimate, logged in the same NED frame, move together through the
     # climb and the descent. They differ by a near-constant offset: the GPS error of the
     # local origin (PX4's EKF origin is its first fix too) and the GPS's slow drift.
