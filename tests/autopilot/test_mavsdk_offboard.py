@@ -24,7 +24,7 @@ ALT_M = 5.0
 SQUARE_M = 5.0
 RADIUS_M, SPEED_MPS = 5.0, 2.0
 LOSS_S = 1.0
-SPEED = 10      # simulated seconds per wall second (see the test)
+SPEED = 5       # simulated seconds per wall second (see the test)
 
 
 async def pumping(v: Vehicle):
@@ -106,7 +106,7 @@ async def fly(v: Vehicle) -> dict:
 
 def test_mavsdk_offboard_square_by_position_circle_by_velocity_and_loss_failsafe(vehicle_factory):
     # The circle's setpoints stream at 50 Hz of wall time, as a script's would: at a bounded
-    # speed they come five times a simulated second whatever the host. At max speed a fast host
+    # speed they come ten times a simulated second whatever the host. At max speed a fast host
     # (40× and more) saw one a simulated second and the circle only in a score of samples.
     v = vehicle_factory(ap_args=("--param", f"COM_OF_LOSS_T={LOSS_S}"), speed=str(SPEED))
     r = asyncio.run(fly(v))
