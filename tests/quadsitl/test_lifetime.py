@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import pytest
 
@@ -50,51 +51,54 @@ def wait_until(predicate, timeout_s: float, what: str):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+@contextmanager
+def launched(cmd: list[str]):
+    """``cmd`` started as our child with child_env(); (its Popen, the pids of its children as
+    they are found). Whatever is left of both is killed at the end."""
+    p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         env=child_env())
+    found: list[int] = []
+    try:
+        yield p, found
+    finally:
+        for pid in found:
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                reason="PR_SET_PDEATHSIG is Linux's")
+
+
+@linux_only
 def test_a_killed_quadsitl_run_takes_its_autopilot_and_simulator_with_it():
     i = free_instance()
-    run = subprocess.Popen([sys.executable, *QUADSITL, "run", "--instance", str(i)], cwd=REPO,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=child_env())
-    pair = []
-    try:
-        pair = wait_until(lambda: len(children(run.pid)) == 2 and children(run.pid), 30,
-                          "the autopilot and the simulator")
+    with launched([sys.executable, *QUADSITL, "run", "--instance", str(i)]) as (run, pair):
+        pair += wait_until(lambda: len(children(run.pid)) == 2 and children(run.pid), 30,
+                           "the autopilot and the simulator")
         time.sleep(1.0)                         # both past their start, flying lockstep
         assert all(alive(p) for p in pair)
         run.kill()                              # SIGKILL: it cannot stop them itself
         run.wait(10)
         wait_until(lambda: not any(alive(p) for p in pair), 10, "both to stop with it")
-    finally:
-        for p in pair:
-            if alive(p):
-                os.kill(p, signal.SIGKILL)
-        if run.poll() is None:
-            run.kill()
-            run.wait()
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+@linux_only
 def test_a_process_whose_parent_is_not_the_named_launcher_outlives_its_parent():
     """The variable inherited through a shell names a grandparent: the simulator's parent is
     the shell, and the shell's end is no reason for the simulator to stop."""
     i = free_instance()
-    sh = subprocess.Popen(["sh", "-c", f'"{sys.executable}" -m simulator --instance {i} '
-                                       f'--speed max --quiet; true'], cwd=REPO, env=child_env())
-    sim = []
-    try:
-        sim = wait_until(lambda: children(sh.pid), 30, "the simulator")
+    cmd = ["sh", "-c", f'"{sys.executable}" -m simulator --instance {i} --speed max --quiet; true']
+    with launched(cmd) as (sh, sim):
+        sim += wait_until(lambda: children(sh.pid), 30, "the simulator")
         time.sleep(1.0)
         sh.kill()
         sh.wait(10)
         time.sleep(1.0)
         assert alive(sim[0]), "the simulator stopped with a shell it was never told about"
-    finally:
-        for p in sim:
-            if alive(p):
-                os.kill(p, signal.SIGTERM)
-        if sh.poll() is None:
-            sh.kill()
-            sh.wait()
 
 
 def test_without_the_variable_nothing_is_arranged(monkeypatch):
