@@ -7,7 +7,7 @@ rather than in mission_files/, whose contents are exactly what make_seed_mission
 The file is generated: ``python bench/mission.py [--out PATH]`` rewrites it; the bench test
 checks the committed file is what this writes.
 
-``quick_plan`` keeps the takeoff, the first leg and the landing (≈ 30 s simulated): the same
+``quick_plan`` keeps the takeoff and the landing (≈ 15 s simulated): the same
 code path, for ``--quick``.
 """
 from __future__ import annotations
@@ -56,8 +56,8 @@ def standard_plan() -> MissionPlan:
 
 
 def quick_plan(plan: MissionPlan) -> MissionPlan:
-    """Takeoff, the first waypoint, the landing (renumbered)."""
-    keep = (plan.mission[0], plan.mission[1], plan.mission[-1])
+    """Takeoff and the landing (renumbered): a smoke run's flight, ≈ 15 s simulated."""
+    keep = (plan.mission[0], plan.mission[-1])
     return MissionPlan([item.with_seq(k) for k, item in enumerate(keep)], home=plan.home)
 
 
