@@ -1,15 +1,17 @@
 """Running the experiments' SITL flights: one isolated vehicle per flight, a few at a time."""
 from __future__ import annotations
 
+import multiprocessing
 import shutil
 import sys
 import tempfile
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from gcs_scripts.campaign_run import CpuPin
+from gcs_scripts.flight_data import from_log
 from gcs_scripts.flights import FlightRecord, run_flight
 from gcs_scripts.link import LinkError
 from gcs_scripts.param_client import ParamError
@@ -87,6 +89,22 @@ def _fly(spec: FlightSpec, log, log_dir: str) -> FlightRecord | str:
     return why
 
 
+def load_all(records: list[FlightRecord], jobs: int) -> None:
+    """Every record's flight log read, ``jobs`` at a time in processes of their own (reading
+    and decoding a log is CPU work: ≈ 0.9 s for 30 simulated seconds)."""
+    pending = [r for r in records if r.fd is None]
+    if jobs < 2 or len(pending) < 2:
+        for r in pending:
+            r.load()
+        return
+    # Forked: by now the flights' threads are gone, and a fork neither imports anything
+    # again nor needs the caller's __main__ to be importable (a notebook, a script on stdin).
+    with ProcessPoolExecutor(max_workers=min(jobs, len(pending)),
+                             mp_context=multiprocessing.get_context("fork")) as pool:
+        for r, fd in zip(pending, pool.map(from_log, [r.log_path for r in pending])):
+            r.fd = fd
+
+
 def fly_all(specs, jobs: int = 1, log=None) -> dict[str, FlightRecord | str]:
     """Every spec flown (``jobs`` at a time): name → record, or → the reason it failed. The
     flight logs are read after the last flight, never while one is streaming."""
@@ -111,9 +129,7 @@ def fly_all(specs, jobs: int = 1, log=None) -> dict[str, FlightRecord | str]:
     finally:
         pool.shutdown()
     try:
-        for name, r in out.items():
-            if not isinstance(r, str):
-                r.load()
+        load_all([r for r in out.values() if not isinstance(r, str)], jobs)
     finally:
         shutil.rmtree(log_dir, ignore_errors=True)
     log(f"  {len(out)} flights in {time.monotonic() - t0:.1f} s wall "

@@ -78,3 +78,34 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
     assert s2["pid_noise_kick_all_level_s"] is not None and s2["pid_noise_kick_all_level_s"] < 6
     print(f"quick experiments: {wall_s:.0f} s wall, "
           f"{metrics['_run']['sim_s']:.0f} s simulated in {metrics['_run']['flights']} flights")
+
+
+def test_flight_logs_are_read_in_worker_processes_as_they_would_be_here(tmp_path):
+    """``load_all`` with 2 jobs forks readers: every record gets what from_log gives in this
+    process, and a file that is no flight log fails the load with its reason."""
+    from autopilot.flightlog.reader import LogReadError
+    from gcs_scripts.experiments.runner import load_all
+    from gcs_scripts.flight_data import from_log
+    from gcs_scripts.flights import FlightRecord
+    from tests.gcs_scripts.test_analyze import LogWriter
+
+    paths = []
+    for k in range(3):
+        paths.append(str(tmp_path / f"f{k}.mcap"))
+        w = LogWriter(paths[-1])
+        for i in range(200):
+            t = 0.004 * i
+            w.tick(t, (k + t, 0.0, -1.0), (k + t, 0.1, -1.0), (k + 1.0, 0.0, -1.0))
+        w.close()
+    records = [FlightRecord(f"f{k}", None, [], 0.0, 0, log_path=p) for k, p in enumerate(paths)]
+    load_all(records, jobs=2)
+    for r, p in zip(records, paths):
+        here = from_log(p)
+        assert r.fd.duration_s == here.duration_s == pytest.approx(0.796)
+        assert (r.fd.pos_ned_m.v == here.pos_ned_m.v).all()
+        assert r.fd.pos_ned_m.v[0][0] == float(r.name[1:])       # each its own file
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file")
+    with pytest.raises(LogReadError, match="not an MCAP file"):
+        load_all([FlightRecord("a", None, [], 0.0, 0, log_path=paths[0]),
+                  FlightRecord("b", None, [], 0.0, 0, log_path=str(bad))], jobs=2)
