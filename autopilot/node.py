@@ -25,7 +25,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
-from autopilot import link_guard, standard_modes, telemetry
+from autopilot import ftp_server, link_guard, standard_modes, telemetry
 from autopilot.commands import PX4_VERSION, CommandHandler
 from autopilot.flight_recording import FlightRecording
 from autopilot.flightlog.recorder import LOG_QUEUE_ITEMS
@@ -1169,6 +1169,13 @@ class AutopilotNode:
             self._setup_signing(link, m)
         elif t == "TIMESYNC" and m.tc1 == 0:
             link.queue(mavlink2.MAVLink_timesync_message(self.time_us * 1000, m.ts1))
+        elif t == "FILE_TRANSFER_PROTOCOL":
+            if m.target_system in (0, self.sysid) and m.target_component in (
+                    0, MAV_COMP_ID_AUTOPILOT1):
+                out = ftp_server.reply(bytes(m.payload))
+                if out is not None:
+                    link.queue(mavlink2.MAVLink_file_transfer_protocol_message(
+                        0, m.get_srcSystem(), m.get_srcComponent(), list(out)))
         elif t == "PING" and m.target_system == 0:
             link.queue(mavlink2.MAVLink_ping_message(m.time_usec, m.seq, m.get_srcSystem(),
                                                      m.get_srcComponent()))

@@ -78,6 +78,10 @@ def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn,
     try:
         mp.expect("online system", 60)
         mp.expect("Received", 60, also="parameters")  # the parameter list has been fetched
+        # MAVProxy tries MAVLink FTP for them first; the vehicle's "file not found" sends it to
+        # the parameter protocol at once, without waiting out its FTP retries (≈ 10 s).
+        assert not any("FTP" in line and "timed out" in line for line in mp.transcript), \
+            mp.transcript[-10:]
         mp.send("mode")
         modes = mp.expect("Available modes", 10)
         for name in ("MISSION", "RTL", "LAND", "LOITER", "POSCTL", "OFFBOARD", "TAKEOFF"):

@@ -7,6 +7,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
+from autopilot import ftp_server
 from autopilot.modes import FlightMode
 from quadsitl import mavlink_fast
 from tests.stack import MAV, Vehicle
@@ -202,6 +203,27 @@ def test_timesync_and_ping_are_answered(vehicle_factory):
     v.gcs.mav.ping_send(42, 7, 0, 0)
     ping = v.wait_message("PING")
     assert (ping.time_usec, ping.seq, ping.target_system) == (42, 7, 255)
+
+
+def test_ftp_requests_get_a_nak_at_once_so_stations_fall_back(vehicle_factory):
+    """MAVLink FTP against a vehicle with no files: MAVProxy's first request (its parameter
+    file) is answered "file not found", addressed to the asker, sequence number + 1."""
+    v = vehicle_factory()
+    v.wait_message("HEARTBEAT")
+    path = b"@PARAM/param.pck"
+    v.gcs.mav.file_transfer_protocol_send(
+        0, v.sysid, 1, list(ftp_server.request(41, ftp_server.OP_OPEN_FILE_RO, data=path)))
+    m = v.wait_message("FILE_TRANSFER_PROTOCOL")
+    assert (m.target_system, m.target_component) == (255, 190)
+    seq, _, opcode, size, req, data = ftp_server.decode(m.payload)
+    assert (seq, opcode, req, size, data) == (42, ftp_server.OP_NAK, ftp_server.OP_OPEN_FILE_RO,
+                                              1, bytes((ftp_server.ERR_FILE_NOT_FOUND,)))
+    # Addressed to another component (a camera, say): not ours to answer.
+    mark = len(v.log)
+    v.gcs.mav.file_transfer_protocol_send(
+        0, v.sysid, 100, list(ftp_server.request(43, ftp_server.OP_OPEN_FILE_RO, data=path)))
+    v.fly_for(0.5)
+    assert not any(m.get_type() == "FILE_TRANSFER_PROTOCOL" for m in v.log[mark:])
 
 
 def test_standard_modes_are_listed_by_name_and_selectable(vehicle_factory):
