@@ -104,9 +104,9 @@ def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn,
         mp.expect("Sent all", 60)
         # MAVProxy sends the file's row 0, the home row, as item 0: a waypoint at the ground's
         # altitude (AMSL). Flown, it puts the vehicle down wherever the height estimate has
-        # drifted to, after minutes on the ground at max speed while MAVProxy fetched
-        # parameters. A PX4 pilot using MAVProxy starts at the take-off, as QGroundControl
-        # would (it never uploads the home row).
+        # drifted to (at max speed the vehicle may have stood on the ground for simulated
+        # minutes by now). A PX4 pilot using MAVProxy starts at the take-off, as
+        # QGroundControl would (it never uploads the home row).
         mark = len(watcher.log)
         mp.send("wp set 1")
         watcher.wait_message("MISSION_CURRENT", lambda m: m.seq == 1, since=mark)
