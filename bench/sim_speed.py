@@ -24,6 +24,7 @@ sys.path.insert(0, REPO)
 from bench.flight import bench_instance  # noqa: E402
 from quadsitl.airframe import load_airframe  # noqa: E402
 from quadsitl.lifetime import child_env  # noqa: E402
+from quadsitl.ports import release_instance  # noqa: E402
 from simulator.dynamics import IU_CMD, IU_EFF, Stepper, resting_state  # noqa: E402
 
 TICK_HZ = 250.0
@@ -83,6 +84,7 @@ def lockstep_round_trips_per_s(seconds: float, core: int | None) -> tuple[float,
         sim.terminate()
         sim.wait(10)
         sock.close()
+        release_instance(instance)
         os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
     return trips / wall, (last_us - first_us) * 1e-6 / wall
 

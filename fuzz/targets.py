@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import development as mavlink_dev
 from fuzz import strategies as fs
 from quadsitl.lockstep import step_pair
 from quadsitl.mavlink_udp import MavlinkUdp
-from quadsitl.ports import instance_ports, port_free
+from quadsitl.ports import claim_instance, release_instance
 from quadsitl.signing import Signing
 
 REPO = Path(__file__).resolve().parent.parent
@@ -86,11 +86,11 @@ TICKS_PER_MESSAGE = 4
 
 def _free_instance() -> int:
     """A vehicle instance with free ports, in the range the tests use (tests/conftest.py says
-    why 20..59: no cross-talk through the API link's numbering)."""
-    for i in random.sample(range(20, 60), 40):
-        if all(port_free(p) for p in instance_ports(i)):
-            return i
-    raise RuntimeError("no free vehicle instance")
+    why 20..59: no cross-talk through the API link's numbering), leased until ``close``."""
+    i = claim_instance(random.sample(range(20, 60), 40))
+    if i is None:
+        raise RuntimeError("no free vehicle instance")
+    return i
 
 
 class VehicleTarget:
@@ -159,6 +159,7 @@ class VehicleTarget:
             link.close()
         self.ap.logs.close()
         self._storage.cleanup()
+        release_instance(self.sim.cfg.instance)
 
 
 # ---- files -----------------------------------------------------------------------------------

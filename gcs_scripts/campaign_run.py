@@ -6,10 +6,11 @@ dying, a timeout, an exception here) it returns a record whose ``status`` is ``c
 processes on loopback UDP) and the flight is ``gcs_scripts.fly_mission.fly`` — the operator
 tool's own code — on its GCS link.
 
-Instances: every run holds an exclusive lock file (``$TMPDIR/quadsitl-instances/I.lock``,
-``fcntl.flock``) for its instance from choosing it until its processes are gone, and takes an
+Instances: every run leases its instance's ports (``quadsitl.ports.claim_instance``: a
+``fcntl.flock``'ed file a port) from choosing it until its processes are gone, and takes an
 instance only if its ports are free too; so any number of workers on one machine (from any
-number of campaigns or clusters) never race for one, and a worker that dies frees its lock.
+number of campaigns, clusters or test runs) never race for one, and a worker that dies frees
+its leases.
 """
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ from gcs_scripts.progress import StatusOutput
 from gcs_scripts.sitl import SitlConfig, SitlError, SitlVehicle
 from quadsitl.fly import PLACE_COMMANDS, process_died, target_ned
 from quadsitl.geodesy import LocalTangentPlane
-from quadsitl.ports import instance_ports, port_free
+from quadsitl.ports import claim_instance, release_instance
 
 HOME = (47.397742, 8.545594, 488.0)    # the simulator's default home (SitlVehicle's)
 STARTUP_TIMEOUT_S = 60.0
@@ -56,31 +57,23 @@ class InstanceLock:
     def __init__(self, first: int, count: int, wait_s: float = INSTANCE_WAIT_S):
         self.first, self.count, self.wait_s = first, count, wait_s
         self.instance: int | None = None
-        self._file = None
 
     def acquire(self) -> int:
         end = time.monotonic() + self.wait_s
         while True:
-            for i in range(self.first, self.first + self.count):
-                f = open(os.path.join(lock_dir(), f"{i}.lock"), "w")
-                try:
-                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except OSError:
-                    f.close()
-                    continue
-                if all(port_free(p) for p in instance_ports(i)):
-                    self.instance, self._file = i, f
-                    return i
-                f.close()                  # someone else's vehicle: not ours to take
+            i = claim_instance(range(self.first, self.first + self.count))
+            if i is not None:
+                self.instance = i
+                return i
             if time.monotonic() > end:
                 raise SitlError(f"no free vehicle instance in {self.first}.."
                                 f"{self.first + self.count - 1} after {self.wait_s:g} s")
             time.sleep(0.2)
 
     def release(self) -> None:
-        if self._file is not None:
-            self._file.close()              # closing drops the flock
-            self._file = None
+        if self.instance is not None:
+            release_instance(self.instance)
+            self.instance = None
 
     def __enter__(self) -> int:
         return self.acquire()

@@ -27,7 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from gcs_scripts.link import Link, LinkError, command_long, connect
 from quadsitl.fly import SimControl
 from quadsitl.lifetime import child_env
-from quadsitl.ports import instance_ports, port_free
+from quadsitl.ports import claim_instance, release_instance
 
 FIRST_INSTANCE = 40          # above what an operator runs by hand (0…)
 INSTANCES = 40
@@ -40,10 +40,11 @@ class SitlError(Exception):
 
 def free_instance(first: int = FIRST_INSTANCE, count: int = INSTANCES,
                   taken: frozenset = frozenset()) -> int:
-    """The first instance from ``first`` whose four ports can be bound now."""
-    for i in range(first, first + count):
-        if i not in taken and all(port_free(p) for p in instance_ports(i)):
-            return i
+    """The first instance from ``first`` whose four ports can be bound now, leased to this
+    process (quadsitl.ports) until ``release_instance`` or the stop of a SitlVehicle on it."""
+    i = claim_instance(i for i in range(first, first + count) if i not in taken)
+    if i is not None:
+        return i
     raise SitlError(f"no free vehicle instance in {first}..{first + count - 1}")
 
 
@@ -139,6 +140,7 @@ class SitlVehicle:
         self._storage.cleanup()
         if not self._out.closed:
             self._out.close()
+        release_instance(self.instance)    # its processes are gone: the ports are free again
 
     def __enter__(self) -> "SitlVehicle":
         return self.start()

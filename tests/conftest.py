@@ -12,7 +12,7 @@ import time
 import pytest
 
 from quadsitl.lifetime import child_env
-from quadsitl.ports import instance_ports, port_free
+from quadsitl.ports import claim_instance, held_instances, release_instance
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -24,13 +24,28 @@ _next_instance = [FIRST_INSTANCE + (os.getpid() % INSTANCES)]
 
 
 def free_instance() -> int:
-    """A vehicle instance whose ports (instance_ports(i)) are free."""
-    for _ in range(2 * INSTANCES):
-        i = _next_instance[0]
-        _next_instance[0] = FIRST_INSTANCE + (i - FIRST_INSTANCE + 1) % INSTANCES
-        if all(port_free(p) for p in instance_ports(i)):
+    """A vehicle instance whose ports (instance_ports(i)) are free, leased to this test process
+    until the test ends (``_instance_leases``): test workers running beside each other never
+    start two vehicles on one instance. Instances rotate, so a test does not reuse the ports
+    the last one's processes may still be closing."""
+    start = _next_instance[0] - FIRST_INSTANCE
+    order = [FIRST_INSTANCE + (start + k) % INSTANCES for k in range(INSTANCES)]
+    for _ in range(100):
+        i = claim_instance(order)
+        if i is not None:
+            _next_instance[0] = FIRST_INSTANCE + (i - FIRST_INSTANCE + 1) % INSTANCES
             return i
+        time.sleep(0.1)   # every one busy: another worker's vehicles are closing
     raise RuntimeError("no free vehicle instance")
+
+
+@pytest.fixture(autouse=True)
+def _instance_leases():
+    """Leases taken during a test are given back after it (its processes are stopped by then:
+    autouse fixtures are torn down after the ones a test names)."""
+    yield
+    for i in held_instances():
+        release_instance(i)
 
 
 class Proc:

@@ -16,6 +16,7 @@ from gcs_scripts.flights import FlightRecord, run_flight
 from gcs_scripts.link import LinkError
 from gcs_scripts.param_client import ParamError
 from gcs_scripts.sitl import SitlConfig, SitlError, free_instance
+from quadsitl.ports import release_instance
 from quadsitl.cores import pin_pairs
 
 # Instances for the experiments, away from those tests and other tools pick (0…, 30, 40…):
@@ -71,6 +72,7 @@ def _fly_once(spec: FlightSpec, log, log_dir: str) -> FlightRecord:
         log(f"  flight {spec.name}: done in {rec.wall_s:.1f} s wall")
         return rec
     finally:
+        release_instance(inst)
         with _lock:
             _taken.discard(inst)
 
