@@ -17,13 +17,20 @@ $(STAMP): pyproject.toml
 # (≈ 0.15 s each, hundreds of starts in the suite). compileall writes the cache explicitly,
 # and only for files changed since it last ran.
 bytecode: $(STAMP)
-	$(BIN)/python -m compileall -q -j 0 autopilot simulator quadsitl gcs_scripts bench tests
+	@$(BIN)/python -m compileall -q -j 0 autopilot simulator quadsitl gcs_scripts bench tests
 
 sitl: bytecode
 	$(BIN)/quadsitl run $(ARGS)
 
+# First a line saying how fast this host is (bench/host_line.py: hosts of one kind differ
+# several-fold), then the suite on every core, a test file to a worker (pytest-xdist): many
+# tests wait on wall time, and vehicles lease their ports, so workers never share one.
+# PYTEST_WORKERS=0 runs it in one process.
+PYTEST_WORKERS ?= auto
+
 test: bytecode
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	@$(BIN)/python bench/host_line.py
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 # The seeds' experiments as SITL flights: experiments_out/report.md and its PNGs.
 # EXPERIMENTS_ARGS=--quick for the short version, --only seed002 for one seed.
