@@ -87,7 +87,7 @@ TICKS_PER_MESSAGE = 4
 def _free_instance() -> int:
     """A vehicle instance with free ports, in the range the tests use (tests/conftest.py says
     why 20..59: no cross-talk through the API link's numbering), leased until ``close``."""
-    i = claim_instance(random.sample(range(20, 60), 40))
+    i = claim_instance(random.Random().sample(range(20, 60), 40))   # global state: hypothesis's
     if i is None:
         raise RuntimeError("no free vehicle instance")
     return i
