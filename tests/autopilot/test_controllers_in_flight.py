@@ -3,6 +3,7 @@ with each, and a switch in flight without a bump."""
 from __future__ import annotations
 
 import json
+import math
 import os
 
 import pytest
@@ -41,7 +42,10 @@ def test_square_mission_flies_to_completion_with_each_controller(tmp_path, contr
 
 
 def test_switching_controllers_in_flight_holds_position_without_a_bump(vehicle_factory):
-    v = vehicle_factory()
+    # The claim is the bumpless switch, so the NMPC's wall-time watchdog gets a budget no load
+    # overruns (at the shipped 10 ms, a busy core beside made it fall back at once, 23.8 ms,
+    # and QS_FLY never said NMPC); the shipped budget is flown in its own test below.
+    v = vehicle_factory(ap_args=("--param", "QS_NMPC_BUDGET=200"))
     v.set_param("MIS_TAKEOFF_ALT", 5.0)
     v.wait_prearm_ok()
     assert v.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, MAV.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW,
@@ -66,3 +70,92 @@ def test_switching_controllers_in_flight_holds_position_without_a_bump(vehicle_f
         assert len(pwm) > 50
         jumps = [max(abs(a - b) for a, b in zip(p, q)) for p, q in zip(pwm, pwm[1:])]
         assert max(jumps) < 120, (name, max(jumps))
+
+
+
+def _reports(v, name: str, since: int = 0) -> list[tuple[float, float]]:
+    """(sim time s, value) of the controller's NAMED_VALUE_FLOAT ``name`` (5 Hz)."""
+    return [(m.time_boot_ms * 1e-3, m.value) for m in v.log[since:]
+            if m.get_type() == "NAMED_VALUE_FLOAT" and m.name == name]
+
+
+def _fallbacks(v, since: int = 0) -> list[tuple[int, str]]:
+    """(log index, text) of the NMPC watchdog's STATUSTEXTs."""
+    return [(i, m.text) for i, m in enumerate(v.log) if i >= since
+            and m.get_type() == "STATUSTEXT" and m.text.startswith("NMPC fallback")]
+
+
+def _north_of_home(v, north_m: float) -> tuple[float, float, float]:
+    """DO_REPOSITION params 5–7: ``north_m`` north of home at the present altitude (AMSL)."""
+    hp = v.last["HOME_POSITION"] if "HOME_POSITION" in v.last else v.wait_message("HOME_POSITION")
+    gp = v.last["GLOBAL_POSITION_INT"]
+    return hp.latitude * 1e-7 + north_m / 111_195.0, hp.longitude * 1e-7, gp.alt * 1e-3
+
+
+def test_nmpc_flies_at_its_shipped_budget_and_any_fallback_is_announced_and_flown(
+        vehicle_factory):
+    # QS_NMPC_BUDGET and QS_NMPC_RETRY as shipped (10 ms, no retry). The budget is wall time:
+    # an idle host of this kind solves in 0.55 ms (p50), but the same host loaded (load 10–14
+    # on 2 cores, while writing this) took 4–15 ms in-process (p50 6.9, p99 11.9) and up to
+    # 40 ms in flight, so whether the NMPC keeps the vehicle to the end depends on the host.
+    # The test asserts what holds on any: the flight is flown within bounds whoever flies; the
+    # NMPC takes over once airborne unless a fallback, announced with its reason, hands the
+    # vehicle to the PID, which flies the rest (retry 0). Measured under that load, 5 runs:
+    # a fallback every time (solves of 10.8–40.7 ms), once before the NMPC's first report.
+    v = vehicle_factory(ap_args=("--param", "QS_CTRL=2"))
+    v.take_off(5.0, settle_s=2.0)
+    t_air = v.sim_time_s()
+    assert v.command(MAV.MAV_CMD_DO_REPOSITION, -1, 0, 0, NAN, *_north_of_home(v, 8.0)) \
+        == MAV.MAV_RESULT_ACCEPTED
+    v.wait(lambda: v.truth[-1][1] > 7.7, 60, "8 m north")
+    hold = v.fly_for(3.0)
+    # tracking (measured: altitude within 0.07 m of 5 m after the climb, ends 0.04 m from
+    # the target)
+    assert max(abs(-p[3] - 5.0) for p in v.truth if p[0] >= t_air) < 0.7
+    assert max(abs(p[2]) for p in v.truth if p[0] >= t_air) < 0.7          # east, off track
+    assert distance(hold[-1][1:], (8.0, 0.0, -5.0)) < 0.5
+    # who flew: QS_CTRL says NMPC throughout; QS_FLY says the PID on the ground (0), the
+    # NMPC (2) from lift-off, and the PID again after a fallback, for good (retry 0)
+    assert {x for _, x in _reports(v, "QS_CTRL")} == {2.0}
+    flown = [x for _, x in _reports(v, "QS_FLY")]
+    runs = [x for i, x in enumerate(flown) if i == 0 or x != flown[i - 1]]
+    fallbacks = _fallbacks(v)
+    if fallbacks:
+        text = fallbacks[0][1]
+        assert ("ms budget" in text and "> 10.0" in text) or "QP failed" in text, text
+        assert len(fallbacks) == 1 and runs in ([0.0, 2.0, 0.0], [0.0]), (runs, fallbacks)
+    else:
+        assert runs == [0.0, 2.0], runs                  # the NMPC flew all of the flight
+    ms = [x for _, x in _reports(v, "NMPC_MS")]
+    print(f"NMPC at 10 ms budget: solves reported {len(ms)}, max {max(ms, default=NAN):.1f} ms; "
+          f"fallback: {fallbacks[0][1] if fallbacks else 'none'}")
+
+
+def test_a_budget_no_solve_can_meet_hands_the_flight_to_the_pid(vehicle_factory):
+    # The NMPC flies the hover (a generous budget: here it is the watchdog, not the host, on
+    # trial), then QS_NMPC_BUDGET goes to 1 µs in flight (0 is its minimum): the next solve
+    # overruns, the STATUSTEXT says so, and the cascaded PID, started cold, holds the hover.
+    v = vehicle_factory(ap_args=("--param", "QS_CTRL=2", "--param", "QS_NMPC_BUDGET=200"))
+    v.take_off(5.0, settle_s=1.0)
+    v.wait_message("NAMED_VALUE_FLOAT", lambda m: m.name == "QS_FLY" and m.value == 2.0,
+                   timeout_s=20)
+    assert not _fallbacks(v)
+    hold = v.truth[-1][1:]
+    mark = len(v.log)
+    assert v.set_param("QS_NMPC_BUDGET", 0.001) == pytest.approx(0.001)
+    v.wait(lambda: _fallbacks(v, mark), 20, "the NMPC fallback")
+    text = _fallbacks(v, mark)[0][1]
+    assert "ms budget" in text and "> 0.0" in text, text
+    t_fb = v.sim_time_s()
+    v.wait_message("NAMED_VALUE_FLOAT", lambda m: m.name == "QS_FLY" and m.value == 0.0,
+                   since=mark, timeout_s=20)
+    track = v.fly_for(4.0)
+    # the PID flew everything after the hand-over, and held the hover (measured: ≤ 0.05 m)
+    after = [x for t, x in _reports(v, "QS_FLY", mark) if t > t_fb + 0.5]
+    assert after and set(after) == {0.0}, after
+    assert {x for _, x in _reports(v, "QS_CTRL", mark)} == {2.0}     # still selected
+    assert max(distance(p[1:], hold) for p in track) < 0.5
+    att = [m for m in v.log[mark:] if m.get_type() == "ATTITUDE"]
+    assert att and max(max(abs(m.roll), abs(m.pitch)) for m in att) < math.radians(10.0)
+    print(f"hand-over: {text}; worst distance from the hover "
+          f"{max(distance(p[1:], hold) for p in track):.3f} m")

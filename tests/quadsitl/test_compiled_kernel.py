@@ -7,6 +7,7 @@ import casadi as ca
 import numpy as np
 
 from quadsitl import compiled_kernel
+from tests.compiler_gate import require_c_compiler
 
 
 def small_function() -> ca.Function:
@@ -15,6 +16,7 @@ def small_function() -> ca.Function:
 
 
 def test_compiled_function_gives_the_same_outputs(tmp_path):
+    require_c_compiler()          # skip on a developer's machine without one, fail under CI
     f = small_function()
     g = compiled_kernel.compile_function(f, str(tmp_path))
     assert g is not None
@@ -24,6 +26,7 @@ def test_compiled_function_gives_the_same_outputs(tmp_path):
 
 
 def test_second_build_of_the_same_source_reuses_the_library(tmp_path):
+    require_c_compiler()
     compiled_kernel.compile_function(small_function(), str(tmp_path))
     libs = sorted(p for p in os.listdir(tmp_path) if p.endswith(".so"))
     assert len(libs) == 1

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import fields
 
 import numpy as np
@@ -256,9 +257,39 @@ def test_parameters_can_change_in_flight_without_reset(airframe):
     assert st.position.vel_int_ned_mps2[0] > integ[0]
 
 
-def test_cascade_update_is_cheap_enough_for_20x_real_time():
-    from autopilot.control.bench import bench_cascade
-    r = bench_cascade(2000)
-    # budget 100 µs (measured ≈ 35 µs on the dev machine); 20× real time at 250 Hz needs
-    # < 200 µs for everything, so fail only on a clear regression
-    assert r["loop_mean_us"] < 150.0
+def _reference_work(n: int = 400) -> float:
+    """A fixed amount of plain-Python float arithmetic: this host's speed, in the same
+    interpreter and under the same load as the cascade timed beside it."""
+    acc, x = 0.0, 0.5
+    for _ in range(n):
+        x = x * 0.999 + 0.001
+        acc += x * x
+    return acc
+
+
+def test_cascade_update_costs_less_than_three_units_of_this_hosts_python_work():
+    # Wall time, so compared with the host itself, not with a figure from one machine (hosts
+    # differ 5×): each cascade update is timed next to a fixed reference workload, samples
+    # interleaved so both see the same load, medians compared. Measured 1.50–1.60 reference
+    # units (≈ 40 µs against 26 µs here, under a load of 14 on 2 cores); 3 fails only on a
+    # clear regression (2×). The absolute speed (20× real time at 250 Hz needs < 200 µs for
+    # everything) is what ``python -m autopilot.control.bench`` measures.
+    from autopilot.control.bench import _inputs
+    n = 2000
+    c = CascadedPid()
+    states, sps = _inputs(n, numpy_inputs=False)
+    for s, sp in zip(states[:300], sps[:300]):      # warm-up
+        c.update(s, sp, DT)
+    c.reset()
+    clock = time.perf_counter_ns
+    upd = c.update
+    cascade_ns, reference_ns = np.empty(n), np.empty(n)
+    for i in range(n):
+        t0 = clock()
+        upd(states[i], sps[i], DT)
+        t1 = clock()
+        _reference_work()
+        t2 = clock()
+        cascade_ns[i], reference_ns[i] = t1 - t0, t2 - t1
+    ratio = float(np.median(cascade_ns) / np.median(reference_ns))
+    assert ratio < 3.0, (ratio, np.median(cascade_ns) / 1e3, np.median(reference_ns) / 1e3)

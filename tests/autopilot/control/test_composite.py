@@ -139,7 +139,10 @@ def simulate_channel(c, seconds, setpoint=math.radians(10.0)):
     return np.array(ys), np.array(us), np.array(br), np.array(pe), np.array(dm)
 
 
-def test_the_switch_is_bumpless_and_the_dmc_takes_over_with_an_exact_prediction():
+def test_the_switch_is_bumpless_and_the_dmc_takes_over_with_an_exact_prediction_on_its_model():
+    # Self-consistency check on LinearChannelPlant, the DMC's own model: there the prediction
+    # is exact by construction, so pred_error < 1e-9 checks that every PID move was recorded
+    # into it, not that the DMC predicts a real vehicle (test_model_mismatch.py does that).
     ys, us, br, pe, dm = simulate_channel(pitch_channel(), 3.0)
     k = int(np.nonzero(br == MPC)[0][0])
     assert 1.49 < k * DT < 1.51                      # after the PID window
@@ -151,7 +154,10 @@ def test_the_switch_is_bumpless_and_the_dmc_takes_over_with_an_exact_prediction(
     assert pe.max() < 1e-9                           # PID's moves were all in the prediction
 
 
-def test_composite_keeps_pid_overshoot_and_removes_its_steady_state_error():
+def test_composite_keeps_pid_overshoot_and_removes_its_steady_state_error_on_its_model():
+    # On the DMC's own model (self-consistency: a zero offset holds by construction); on the
+    # simulator's rigid body with ±20 % inertia and mass and an unmodelled motor lag see
+    # test_model_mismatch.py.
     y_pid = simulate_channel(pitch_channel(mode=MODE_PID), 5.0)[0]
     y_cmp = simulate_channel(pitch_channel(), 5.0)[0]
     t = DT * np.arange(1, len(y_pid) + 1)

@@ -126,8 +126,11 @@ def test_closed_loop_with_bounds_never_violates_them():
     assert abs(plant.y - math.radians(10.0)) < 1e-4
 
 
-def test_prediction_stays_exact_when_another_controller_moves_the_input():
-    # moves at arbitrary IMU samples between DMC steps (as the composite's PID makes them)
+def test_prediction_is_exact_on_its_own_model_when_another_controller_moves_the_input():
+    # Self-consistency check: the plant IS the DMC's model, so an exact prediction is what the
+    # bookkeeping must give — of moves made at arbitrary IMU samples between DMC steps (as the
+    # composite's PID makes them). How it fares on a plant that is not its model:
+    # test_model_mismatch.py.
     c = dmc(corr=0)
     plant = LinearChannelPlant(PITCH)
     rng = np.random.default_rng(3)
@@ -172,13 +175,17 @@ def test_rate_correction_holds_it_with_an_offset():
     assert np.abs(np.diff(err[-250:])).max() < 1e-9          # settled, with the offset
 
 
-def test_disturbance_acceleration_correction_is_offset_free():
+def test_disturbance_acceleration_correction_is_offset_free_on_its_own_model_plus_a_torque():
+    # the mechanism, on the model itself plus a torque step (the offset-free claim on the
+    # simulator's rigid body with ±20 % inertia and mass and an unmodelled lag:
+    # test_model_mismatch.py)
     err = run_input_disturbance(corr=2)
     assert abs(err[-1]) < 1e-6
     assert np.abs(err[int(2.0 / DT):]).max() < 0.01          # rad, while rejecting it
 
 
-def test_output_step_disturbance_is_removed_by_every_correction():
+def test_output_step_disturbance_is_removed_by_every_correction_on_its_own_model():
+    # self-consistency: an output offset is exactly what every correction models
     for corr in (0, 1, 2):
         c = dmc(corr=corr, u_min=-1.0, u_max=1.0)
         plant = LinearChannelPlant(PITCH)

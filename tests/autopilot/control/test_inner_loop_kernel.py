@@ -14,10 +14,15 @@ from autopilot.control import (CascadedPid, CascadeGains, MixerParams, Trajector
                                VehicleState)
 from autopilot.control.attitude_control import AttitudeControlParams
 from autopilot.control.cascade import AttitudeOverride
-from quadsitl.compiled_kernel import compiler
 from quadsitl.rotation import quat_from_euler
+from tests.compiler_gate import require_c_compiler
 
-pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler: no kernel to test")
+
+@pytest.fixture(autouse=True)
+def _c_compiler():
+    """No compiler: skip on a developer's machine, fail under CI (compiler_gate.py)."""
+    require_c_compiler()
+
 
 NAN = math.nan
 

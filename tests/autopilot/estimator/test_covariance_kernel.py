@@ -9,9 +9,14 @@ import pytest
 from autopilot.estimator.covariance import ErrorCovariance
 from autopilot.estimator.fastquat import dcm_rows, normalized
 from autopilot.estimator.state import N_ERR
-from quadsitl.compiled_kernel import compiler
+from tests.compiler_gate import require_c_compiler
 
-pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler: no kernel to test")
+
+@pytest.fixture(autouse=True)
+def _c_compiler():
+    """No compiler: skip on a developer's machine, fail under CI (compiler_gate.py)."""
+    require_c_compiler()
+
 
 SIGMAS = (0.015, 0.35, 1e-3, 3e-3, 1e-3)
 
