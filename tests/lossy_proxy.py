@@ -23,8 +23,10 @@ own impairments, decided per datagram in this order:
 
 Every datagram draws the same count of random numbers whatever happens to it, so one decision
 never shifts the others' stream: with one sender per direction the same seed makes the same
-decisions for the same datagrams (outage windows are wall-time windows, by their nature).
-Datagrams are never altered. ``stats`` counts what happened to each, per direction.
+decisions for the same datagrams (outage windows are wall-time windows, by their nature; a
+test may put them on a ``clock`` of its own, which it moves). Datagrams are never altered.
+``stats`` counts what happened to each, per direction; a datagram's whole fate (counted,
+held, sent) happens under one lock, so ``stats`` and ``held`` read together are consistent.
 """
 from __future__ import annotations
 
@@ -91,10 +93,12 @@ class LossyProxy:
                  duplicate: float = 0.0, reorder: float = 0.0, reorder_hold_s: float = 0.05,
                  delay_s: float = 0.0, jitter_s: float = 0.0,
                  outages: tuple[tuple[float, float], ...] = (),
-                 seed: int = 0, listen_port: int = 0, max_clients: int = 16):
+                 seed: int = 0, listen_port: int = 0, max_clients: int = 16,
+                 clock=time.monotonic):
         """``drop`` applies to both directions unless ``drop_up``/``drop_down`` say otherwise;
         the others apply to both. ``outages``: (start_s, duration_s) windows counted from
-        ``start()``, both directions."""
+        ``start()``, both directions. ``clock``: the one outage windows are on (latency and
+        holds are always wall time)."""
         for name, p in (("drop", drop), ("drop_up", drop_up), ("drop_down", drop_down),
                         ("duplicate", duplicate), ("reorder", reorder)):
             _check_probability(name, p)
@@ -119,7 +123,8 @@ class LossyProxy:
                               random.Random(f"{seed}/down")),
         }
         self.stats = ProxyStats()
-        self._lock = threading.Lock()
+        self.clock = clock
+        self._lock = threading.RLock()
         self._listen = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._listen.bind(("127.0.0.1", listen_port))
         self._listen.setblocking(False)
@@ -158,23 +163,23 @@ class LossyProxy:
     # ---- outages -------------------------------------------------------------------------------
     def outage(self, duration_s: float, start_in_s: float = 0.0) -> tuple[float, float]:
         """Cut the link both ways for ``duration_s`` from ``start_in_s`` from now; returns the
-        window as monotonic (from, until)."""
+        window as (from, until) on the proxy's clock (monotonic unless given)."""
         if duration_s <= 0.0 or start_in_s < 0.0:
             raise ValueError("an outage needs a positive duration and a start not in the past")
-        t0 = time.monotonic() + start_in_s
+        t0 = self.clock() + start_in_s
         window = (t0, t0 + duration_s)
         with self._lock:
             self._outages.append(window)
         return window
 
     def in_outage(self, now: float | None = None) -> bool:
-        now = time.monotonic() if now is None else now
+        now = self.clock() if now is None else now
         with self._lock:
             return any(a <= now < b for a, b in self._outages)
 
     # ---- lifecycle -----------------------------------------------------------------------------
     def start(self) -> "LossyProxy":
-        now = time.monotonic()
+        now = self.clock()
         with self._lock:
             self._outages += [(now + a, now + a + d) for a, d in self._relative_outages]
         self._thread.start()
@@ -246,10 +251,10 @@ class LossyProxy:
         # Always draw the same five numbers, so one decision never shifts the others' stream.
         r_drop, r_dup, r_reorder = rng.random(), rng.random(), rng.random()
         jitters = (rng.random() * self.jitter_s, rng.random() * self.jitter_s)
-        now = time.monotonic()
-        with self._lock:
+        now, outage_now = time.monotonic(), self.clock()
+        with self._lock:   # received, and then forwarded or held: never seen half-way
             st.received += 1
-            if any(a <= now < b for a, b in self._outages):
+            if any(a <= outage_now < b for a, b in self._outages):
                 st.blacked_out += 1
                 return
             if r_drop < imp.drop:
@@ -262,14 +267,13 @@ class LossyProxy:
             if hold:
                 st.reordered += 1
                 self._held[(direction, key)] = (data, now + self.reorder_hold_s)
-        if hold:
-            if copies == 2:  # one copy now, the other after the next datagram
-                self._forward(direction, key, data, jitters[1])
-            return
-        for i in range(copies):
-            self._forward(direction, key, data, jitters[i])
-        if held is not None:
-            self._forward(direction, key, held[0], 0.0)
+                if copies == 2:  # one copy now, the other after the next datagram
+                    self._forward(direction, key, data, jitters[1])
+                return
+            for i in range(copies):
+                self._forward(direction, key, data, jitters[i])
+            if held is not None:
+                self._forward(direction, key, held[0], 0.0)
 
     def _forward(self, direction: str, key, data: bytes, jitter_s: float) -> None:
         latency = self.delay_s + jitter_s
@@ -295,17 +299,14 @@ class LossyProxy:
             pass  # a peer not listening (yet): the datagram is lost, as on a real link
 
     def _release_due(self, now: float) -> None:
-        while True:
-            with self._lock:
-                if not self._queue or self._queue[0][0] > now:
-                    return
+        with self._lock:
+            while self._queue and self._queue[0][0] <= now:
                 _, _, direction, key, data = heapq.heappop(self._queue)
-            self._deliver(direction, key, data)
+                self._deliver(direction, key, data)
 
     def _release_expired(self, now: float) -> None:
         with self._lock:
             due = [(k, d) for k, (d, t) in self._held.items() if now >= t]
-            for k, _ in due:
-                del self._held[k]
-        for (direction, key), data in due:
-            self._forward(direction, key, data, 0.0)
+            for (direction, key), data in due:
+                del self._held[(direction, key)]
+                self._forward(direction, key, data, 0.0)

@@ -22,8 +22,9 @@ def udp_socket() -> socket.socket:
     return s
 
 
-def drain(sock: socket.socket, out: list, until, timeout_s: float = 5.0) -> None:
-    """Receive into ``out`` (payload, sender) pairs until ``until()`` or the timeout."""
+def drain(sock: socket.socket, out: list, until, timeout_s: float = 10.0) -> None:
+    """Receive into ``out`` (payload, sender) pairs until ``until()`` (checked when nothing is
+    waiting) or the timeout: a generous one, the waits end on ``until`` (order of events)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         try:
@@ -99,11 +100,16 @@ def test_each_client_gets_its_own_upstream_socket_and_only_its_own_answers(targe
             target.sendto(b"to b", by_payload[b"from b"])
             got_a: list = []
             got_b: list = []
-            drain(a, got_a, lambda: got_a)
-            drain(b, got_b, lambda: got_b)
-            time.sleep(0.05)
-            drain(a, got_a, lambda: True, 0.05)
-            drain(b, got_b, lambda: True, 0.05)
+            # Until the proxy has taken both answers and the clients hold all it sent on: a
+            # misrouted answer would be in the wrong list then, not still on its way.
+            deadline = time.monotonic() + 10.0
+            while not (proxy.stats.down.received == 2 and proxy.held == 0
+                       and len(got_a) + len(got_b) == proxy.stats.down.forwarded):
+                assert time.monotonic() < deadline, (proxy.stats.down, got_a, got_b)
+                drain(a, got_a, lambda: True)
+                drain(b, got_b, lambda: True)
+                time.sleep(0.001)
+            assert proxy.stats.down.forwarded == 2
             assert [d for d, _ in got_a] == [b"to a"]
             assert [d for d, _ in got_b] == [b"to b"]
     finally:
@@ -187,14 +193,16 @@ def test_reorders_a_fraction_by_swapping_neighbours_and_loses_nothing(client, ta
 
 
 def test_a_held_datagram_is_released_after_the_hold_time_when_nothing_follows(client, target):
-    with LossyProxy(target.getsockname(), reorder=1.0, reorder_hold_s=0.05) as proxy:
+    with LossyProxy(target.getsockname(), reorder=1.0, reorder_hold_s=0.2) as proxy:
         t0 = time.monotonic()
         client.sendto(b"lonely", proxy.address)
         got: list = []
-        drain(target, got, lambda: got, 2.0)
+        drain(target, got, lambda: got)
         waited = time.monotonic() - t0
-    assert [d for d, _ in got] == [b"lonely"]
-    assert 0.04 <= waited < 1.0
+    assert [d for d, _ in got] == [b"lonely"]   # released: nothing else would have sent it
+    # Not before its hold time (a floor: the hold starts after t0); and by its timer, not
+    # much later (the bound is wide for a loaded machine, the proxy ticks every 10 ms).
+    assert 0.2 <= waited < 0.2 + 2.5
 
 
 def test_rejects_bad_rates_delays_outages_and_non_loopback_targets():
@@ -215,7 +223,7 @@ def test_delay_holds_every_datagram_at_least_that_long_and_keeps_order(client, t
         t0 = time.monotonic()
         client.sendto(b"late", proxy.address)
         got: list = []
-        drain(target, got, lambda: got, 2.0)
+        drain(target, got, lambda: got)
         waited = time.monotonic() - t0
         assert [d for d, _ in got] == [b"late"]
         assert waited >= 0.08          # a latency floor: it cannot arrive sooner
@@ -234,41 +242,63 @@ def test_jitter_spreads_arrivals_and_reorders_close_datagrams_but_loses_none(cli
     assert seqs != list(range(500))   # datagrams 0.03 s apart in latency overtook each other
 
 
+class Clock:
+    """A clock the test moves: outage windows on it open and close exactly when it says."""
+
+    def __init__(self, t: float = 1000.0):
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
 def test_outage_window_loses_everything_inside_it_both_ways_and_nothing_outside(client,
                                                                                 target):
-    with LossyProxy(target.getsockname()) as proxy:
+    clock = Clock()
+    with LossyProxy(target.getsockname(), clock=clock) as proxy:
         client.sendto(b"before", proxy.address)
         got: list = []
         drain(target, got, lambda: got)
         upstream = got[0][1]
         frm, until = proxy.outage(0.3)
-        assert proxy.in_outage()
+        assert (frm, until) == (1000.0, pytest.approx(1000.3)) and proxy.in_outage()
         for i in range(20):
             client.sendto(b"up %d" % i, proxy.address)
             target.sendto(b"down %d" % i, upstream)
         back: list = []
-        drain(client, back, lambda: proxy.stats.down.received == 20, 2.0)
-        drain(target, got, lambda: proxy.stats.up.received == 21, 2.0)
-        assert time.monotonic() < until, "the test machine was too slow to send in 0.3 s"
+        drain(client, back, lambda: proxy.stats.down.received == 20)
+        drain(target, got, lambda: proxy.stats.up.received == 21)
         assert back == [] and [d for d, _ in got] == [b"before"]
         assert proxy.stats.up.blacked_out == 20 and proxy.stats.down.blacked_out == 20
-        while proxy.in_outage():
-            time.sleep(0.01)
+        clock.t = until - 1e-3     # its last moment: still out
+        client.sendto(b"late", proxy.address)
+        target.sendto(b"late", upstream)
+        drain(client, back, lambda: proxy.stats.down.received == 21)
+        drain(target, got, lambda: proxy.stats.up.received == 22)
+        assert proxy.stats.up.blacked_out == 21 and proxy.stats.down.blacked_out == 21
+        clock.t = until            # over: a window is [from, until)
+        assert not proxy.in_outage()
         client.sendto(b"after", proxy.address)
         drain(target, got, lambda: len(got) == 2)
         target.sendto(b"after", upstream)
         drain(client, back, lambda: back)
     assert [d for d, _ in got] == [b"before", b"after"] and [d for d, _ in back] == [b"after"]
+    assert proxy.stats.up.lost == proxy.stats.down.lost == 21
 
 
-def test_outages_given_at_start_count_from_start(client, target):
-    proxy = LossyProxy(target.getsockname(), outages=((0.2, 0.3),))
+def test_outages_given_at_start_count_from_start_on_the_wall_clock(client, target):
+    """By default windows are wall (monotonic) time from start(): checked at given moments,
+    with windows long enough that no stall of this machine moves a moment across an edge."""
+    proxy = LossyProxy(target.getsockname(), outages=((20.0, 30.0),))
+    t0 = time.monotonic()
+    assert not proxy.in_outage(t0 + 25.0)    # not started: no window yet
     with proxy:
-        assert not proxy.in_outage()
-        time.sleep(0.25)
-        assert proxy.in_outage()
-        time.sleep(0.3)
-        assert not proxy.in_outage()
+        t1 = time.monotonic()               # it started in [t0, t1]
+        assert not proxy.in_outage(t0 + 19.99)
+        assert proxy.in_outage(t1 + 20.0) and proxy.in_outage(t0 + 49.99)
+        assert not proxy.in_outage(t1 + 50.0)
+        frm, until = proxy.outage(5.0, start_in_s=1.0)   # and from now, on the same clock
+        assert t1 + 1.0 <= frm <= time.monotonic() + 1.0 and until == pytest.approx(frm + 5.0)
 
 
 def test_same_seed_makes_the_same_decisions_with_every_impairment_on(client, target):
@@ -276,8 +306,10 @@ def test_same_seed_makes_the_same_decisions_with_every_impairment_on(client, tar
     of arrival under jitter may differ with scheduling; the multiset may not)."""
     runs = []
     for seed in (11, 11, 12):
+        # A held datagram goes after its successor, or alone after the hold time: a hold
+        # longer than any stall of the sender mid-batch keeps that a matter of the seed.
         with LossyProxy(target.getsockname(), drop=0.2, duplicate=0.1, reorder=0.1,
-                        jitter_s=0.002, seed=seed) as proxy:
+                        reorder_hold_s=0.3, jitter_s=0.002, seed=seed) as proxy:
             got = send_up(proxy, client, target, 400)
             st = proxy.stats.up
         runs.append((sorted(seqs_of(got)), st.dropped, st.duplicated, st.reordered))

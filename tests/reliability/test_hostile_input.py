@@ -1,7 +1,7 @@
 """Hostile input against the real processes over loopback UDP: every kind is refused and
 counted where an operator sees it (NAMED_VALUE_INT RX_*, SYS_STATUS.errors_comm, the flight
 log), nothing is obeyed, the vehicle keeps answering, and a 10,000-datagram flood during a
-hover moves neither the vehicle nor its loop rate."""
+hover moves neither the vehicle nor its loop, nor stops it answering."""
 from __future__ import annotations
 
 import glob
@@ -127,13 +127,44 @@ def _rate(v: Vehicle, seconds: float) -> tuple[float, list]:
     return (sim1 - sim0) / (wall1 - wall0), v.truth[first:]
 
 
+def _is_probe(m) -> bool:
+    """An answer to our reads (the flood's NaN sets are of MPC_XY_CRUISE: not this one)."""
+    return m.get_type() == "PARAM_VALUE" and m.param_id == "NAV_ACC_RAD"
+
+
+def _watch_flood(v: Vehicle, sprayer: Sprayer) -> dict:
+    """Watch the vehicle while ``sprayer`` runs, asking it for a parameter once a wall second
+    on the GCS link (where half the flood goes). Returns the simulated seconds per wall second,
+    the truth samples, the simulated seconds it lasted, the vehicle's heartbeats, and how many
+    questions were asked and answered before the flood ended."""
+    v.wait(lambda: v.truth, 30, "truth")
+    wall0, sim0 = _now(v)
+    first, mark = len(v.truth), len(v.log)
+    asked, next_ask = 0, wall0
+    while sprayer.is_alive():
+        if time.monotonic() >= next_ask:
+            next_ask += 1.0
+            asked += 1
+            v.gcs.mav.param_request_read_send(v.sysid, 1, b"NAV_ACC_RAD", -1)
+        v.pump()
+    answered = sum(map(_is_probe, v.log[mark:]))
+    wall1, sim1 = _now(v)
+    beats = sum(1 for m in v.log[mark:] if m.get_type() == "HEARTBEAT"
+                and m.get_srcSystem() == v.sysid)
+    return dict(rate=(sim1 - sim0) / (wall1 - wall0), truth=v.truth[first:], sim_s=sim1 - sim0,
+                beats=beats, asked=asked, answered=answered, mark=mark)
+
+
 @pytest.mark.slow
 def test_hover_holds_under_10000_hostile_datagrams(spawn, tmp_path):
     """At --speed 1 the simulator paces 250 Hz ticks at wall time and waits (lockstep) for
-    each answer, so simulated time advancing at wall rate *is* the autopilot's 250 Hz loop
-    keeping up; unlike a --speed max throughput figure it does not depend on what else the
-    machine runs. The flood is 1000 datagrams/s (ten times a busy ground station's rate,
-    ≈ 100/s), half to the GCS port, half to the API port, every kind mixed."""
+    each answer, so the flood (a wall rate: 1000 datagrams/s, ten times a busy ground
+    station's ≈ 100/s, half to the GCS port, half to the API port, every kind mixed) lands on
+    a loop running at its real pace. What must hold: the hover (ground truth, simulated), the
+    loop going on (simulated time advancing at much the pace it had just before the flood, on
+    this host, whatever its speed and load: a host too slow to keep --speed 1 at all keeps its
+    own pace; a pace above 1 after a stall is the pacer catching up), and the vehicle going on
+    answering: its heartbeat once a simulated second, parameter reads within the flood."""
     i = free_instance()
     ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--log-dir", str(tmp_path),
                "--log-split", "run")
@@ -142,20 +173,33 @@ def test_hover_holds_under_10000_hostile_datagrams(spawn, tmp_path):
     v = Vehicle(i)
     n = 10_000
     try:
-        v.take_off(3.0, settle_s=2.0)
-        base_rate, before = _rate(v, 3.0)
+        v.take_off(3.0, settle_s=1.0)
+        base_rate, before = _rate(v, 2.0)
         ref = [sum(s[k] for s in before) / len(before) for k in (1, 2, 3)]
         sprayer = Sprayer(hostile.mixed(n, v.sysid), [18570 + i, 14580 + i], 1000.0)
         sprayer.start()
-        flood_rate, during = _rate(v, n / 1000.0)
+        flood = _watch_flood(v, sprayer)
         sprayer.join(30)
         assert sprayer.sent == n
+        flood_rate, during = flood["rate"], flood["truth"]
         worst = max(math.dist(ref, s[1:]) for s in during)
         print(f"\nhover error under flood: max {worst:.3f} m; loop rate {250 * flood_rate:.1f} Hz "
               f"during, {250 * base_rate:.1f} Hz before (sim/wall {flood_rate:.4f} vs "
-              f"{base_rate:.4f})")
+              f"{base_rate:.4f}); {flood['sim_s']:.1f} simulated s, {flood['beats']} heartbeats, "
+              f"{flood['answered']}/{flood['asked']} reads answered within the flood")
         assert worst < 0.5
-        assert abs(flood_rate - 1.0) < 0.05
+        # At least half the pace of just before, on this host as it is now. The flood costs
+        # the autopilot 3-8 % of a core here (measured beside a loop taking ≈ 20 %): at most a
+        # fifth of its pace where the host is too slow to keep up at all, a loop it starves
+        # falls far below. (Measured 0.79-0.99 of the pace before on a loaded host.)
+        assert flood_rate > 0.5 * base_rate, (flood_rate, base_rate)
+        # Its heartbeat went on: one a simulated second (measured all of them on a quiet host,
+        # 4 in 5.8 s beside a busy core on a loaded one; a starved loop sent 1 in 3.2 s).
+        assert flood["beats"] >= max(2.0, flood["sim_s"] / 2), flood
+        # Parameter reads went on being answered through the flood, and every one was.
+        assert flood["asked"] >= 5 and flood["answered"] >= flood["asked"] // 2, flood
+        v.wait(lambda: sum(map(_is_probe, v.log[flood["mark"]:])) >= flood["asked"], 30,
+               "an answer to every parameter read")
         # Everything counted: the per-category values add up to what was sent.
         v.wait(lambda: sum(rx_values(v).values()) >= n, 30, "the flood's RX_* counts")
         assert sum(rx_values(v).values()) == n

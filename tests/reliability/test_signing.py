@@ -207,9 +207,9 @@ def test_vehicle_signing_end_to_end(spawn, tmp_path):
         good = signer(KEY, now_ts(), link_id=6, sysid=250)
         first = param_set(good, v, 9.0)
         raw_send(v, first)
-        v.wait(lambda: cruise(v) == pytest.approx(9.0), 10, "the signed set")
+        v.wait(lambda: cruise(v) == pytest.approx(9.0), 30, "the signed set")
         raw_send(v, param_set(good, v, 10.0))
-        v.wait(lambda: cruise(v) == pytest.approx(10.0), 10, "the next signed set")
+        v.wait(lambda: cruise(v) == pytest.approx(10.0), 30, "the next signed set")
         raw_send(v, first)                                # replayed: must not undo it
         raw_send(v, unsigned(mavlink2.MAVLink_radio_status_message(1, 2, 3, 4, 5, 6, 7)))
         raw_send(v, mavlink2.MAVLink_setup_signing_message(v.sysid, 1, list(OTHER_KEY), 1)
@@ -221,13 +221,15 @@ def test_vehicle_signing_end_to_end(spawn, tmp_path):
         assert "Signing key set" == [t for t in v.texts if t.startswith("Signing")][-1]
 
         # The ground-station tools sign with --signing-key, and are ignored without it.
+        # A patient tool where it must get through; the refused one is meant to time out.
         tool = [sys.executable, "-m", "gcs_scripts.params", "--connect",
-                f"udpout:127.0.0.1:{18570 + v.instance}", "--heartbeat-timeout", "3"]
-        ok = subprocess.run([*tool, "--signing-key", KEY.hex(), "set", "MPC_XY_CRUISE", "6"],
+                f"udpout:127.0.0.1:{18570 + v.instance}", "--heartbeat-timeout"]
+        ok = subprocess.run([*tool, "20", "--signing-key", KEY.hex(), "set", "MPC_XY_CRUISE",
+                             "6"],
                             cwd=REPO, capture_output=True, text=True, timeout=60)
         assert ok.returncode == 0, ok.stderr
         assert cruise(v) == pytest.approx(6.0)
-        refused = subprocess.run([*tool, "set", "MPC_XY_CRUISE", "4"], cwd=REPO,
+        refused = subprocess.run([*tool, "3", "set", "MPC_XY_CRUISE", "4"], cwd=REPO,
                                  capture_output=True, text=True, timeout=60)
         assert refused.returncode != 0
         assert cruise(v) == pytest.approx(6.0)

@@ -64,24 +64,32 @@ def stored_mission(storage: Path) -> list | None:
     return item_keys(items)
 
 
-def send_sets_and_upload(link, sets, mission, times: list | None = None) -> tuple[int, bool]:
-    """Burst the parameter sets, then upload the mission, until the vehicle stops answering:
-    (how many sets were acknowledged, in order, whether the mission was accepted). ``times``
-    gets the wall time the last set's answer came and the time the upload ended."""
+def send_sets_and_upload(link, proc, sets, mission, times: list | None = None) -> tuple[int, bool]:
+    """Burst the parameter sets, then upload the mission, until the vehicle is killed:
+    (how many sets were acknowledged, in order, whether the mission was accepted). A silence
+    while the process lives is a slow machine, not a kill: it is waited out. ``times`` (the
+    round without a kill: its upload must go through, so with patient timeouts) gets the
+    wall time the last set's answer came and the time the upload ended."""
     t0 = time.monotonic()
     for name, value in sets:
         link.mav.param_set_send(link.target_system, 1, name.encode(), value,
                                 MAV.MAV_PARAM_TYPE_REAL32)
     acked = 0
     while acked < len(sets):
-        m = link.recv("PARAM_VALUE", 0.5)
+        m = link.recv("PARAM_VALUE", 0.2)
         if m is None:
-            return acked, False           # killed: nothing answers any more
+            if proc.popen.poll() is not None:
+                return acked, False       # killed: all it sent before is in our socket
+            assert time.monotonic() < t0 + 60.0, f"alive, but silent after {acked} sets"
+            continue
         if (m.param_id, f32(m.param_value)) == sets[acked]:
             acked += 1
     t_sets = time.monotonic() - t0
     try:
-        mission_client.upload(link, mission, timeout_s=0.3, retries=2)
+        if times is None:
+            mission_client.upload(link, mission, timeout_s=0.3, retries=2)
+        else:
+            mission_client.upload(link, mission)   # the tool's own (patient) timeouts
     except MissionTransferError:
         return acked, False
     if times is not None:
@@ -119,7 +127,7 @@ def test_sigkill_at_random_moments_leaves_old_or_new_files_and_a_restart_loads_t
             plan = survey(20 + rnd, seed=rnd)
             missions.append(item_keys(plan))
             if rnd == 0:   # how long the writes take here: the kills of the others fall in them
-                acked, accepted = send_sets_and_upload(link, sets, plan, times)
+                acked, accepted = send_sets_and_upload(link, proc, sets, plan, times)
                 assert (acked, accepted) == (SETS_PER_ROUND, True)
                 proc.popen.send_signal(signal.SIGKILL)
             else:          # odd rounds while the parameters are written, even ones after
@@ -128,7 +136,7 @@ def test_sigkill_at_random_moments_leaves_old_or_new_files_and_a_restart_loads_t
                 killer = threading.Timer(kill_at,
                                          lambda p=proc: p.popen.send_signal(signal.SIGKILL))
                 killer.start()
-                acked, accepted = send_sets_and_upload(link, sets, plan)
+                acked, accepted = send_sets_and_upload(link, proc, sets, plan)
                 killer.join()
         finally:
             link.close()
@@ -165,10 +173,10 @@ def test_reboot_command_loads_what_storage_holds(spawn, tmp_path):
         seen = len(link.statustexts)
         link.mav.command_long_send(link.target_system, 1, MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
                                    0, 1, 0, 0, 0, 0, 0, 0)
-        ack = link.recv("COMMAND_ACK", 5.0,
+        ack = link.recv("COMMAND_ACK", 30.0,
                         lambda m: m.command == MAV.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN)
         assert ack is not None and ack.result == MAV.MAV_RESULT_ACCEPTED
-        link.recv("STATUSTEXT", 5.0, lambda m: m.text.startswith("Rebooted"))
+        link.recv("STATUSTEXT", 30.0, lambda m: m.text.startswith("Rebooted"))
         assert any(t.startswith("Rebooted") for _, t in link.statustexts[seen:])
         assert param_client.read(link, "MPC_XY_CRUISE").value == 3.25
         assert item_keys(mission_client.download(link)) == item_keys(survey(15, seed=2))

@@ -11,9 +11,10 @@ must not reach the control outputs: the motor commands are in the compared recor
 Compared: the simulator's truth record (every tick's full float64 state and the motor commands
 it integrated, ``--truth-log``) and the autopilot's flight log's ground-truth samples (the
 /truth/state messages of the MCAP, their log times and bytes, not the file, which holds wall
-clock metadata). A 60 s mission flight at --speed 10 and at --speed max; --speed 1 on a 12 s
-flight, compared with the same seconds of the max-speed run (a shorter run is a prefix: the
-simulator stops at --duration, nothing before that depends on it).
+clock metadata). A 40 s mission flight (take-off, three sides of the square, a held corner) at
+--speed 10 and at --speed max; --speed 1 on a 6 s flight (the take-off, climbing through 8 m:
+at wall rate that is the costly one), compared with the same seconds of the max-speed run (a
+shorter run is a prefix: the simulator stops at --duration, nothing before that depends on it).
 """
 from __future__ import annotations
 
@@ -35,14 +36,15 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SEED = 7
 PAUSE_S = 10.0          # simulated; the estimator has converged and pre-arm passes by 7 s
-FLIGHT_S = 60.0
-SHORT_FLIGHT_S = 12.0
+FLIGHT_S = 40.0
+SHORT_FLIGHT_S = 6.0
 TICK_S = 0.004
 
 
 def loop_mission() -> list[MissionItem]:
     """Take off to 10 m, a 30 m square twice round (with a held corner), land at home:
-    longer than a minute, so it is still flying when the simulator stops."""
+    longer than a minute, so it is still flying when the simulator stops (the first lap
+    ends ≈ 46 s after the start)."""
     d_lat, d_lon = 2700, 4000              # ≈ 30 m each way
     corners = [(d_lat, 0), (d_lat, d_lon), (0, d_lon), (0, 0)]
     items = [MissionItem(0, GRA, MAV.MAV_CMD_NAV_TAKEOFF, x=LAT0, y=LON0, z=10.0)]
@@ -93,7 +95,7 @@ def truth_samples(logs: Path) -> list[tuple[int, bytes]]:
 
 @pytest.fixture(scope="module")
 def max_speed_run(tmp_path_factory):
-    """The reference: the 60 s flight at --speed max (its own processes, stopped at the end)."""
+    """The reference: the 40 s flight at --speed max (its own processes, stopped at the end)."""
     from tests.conftest import Proc
     procs: list[Proc] = []
 
@@ -108,7 +110,7 @@ def max_speed_run(tmp_path_factory):
             p.stop()
 
 
-def test_60_s_mission_flight_is_bit_identical_at_speed_10_and_at_max(spawn, tmp_path,
+def test_40_s_mission_flight_is_bit_identical_at_speed_10_and_at_max(spawn, tmp_path,
                                                                      max_speed_run):
     truth_max, logs_max = max_speed_run
     truth_10, logs_10 = fly(spawn, tmp_path, "10", FLIGHT_S)

@@ -19,7 +19,7 @@ from gcs_scripts import mission_client, param_client
 from gcs_scripts.link import connect
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem
 from tests.lossy_proxy import LossyProxy
-from tests.reliability_links.pair import (LAT0, LON0, connect_autopilot, item_keys, pump_for,
+from tests.reliability_links.pair import (LAT0, LON0, connect_autopilot, item_keys,
                                           start_pair, survey)
 from tests.stack import MAV
 
@@ -120,12 +120,17 @@ class RadioGcs:
         self.link.close()
 
 
+LOSS_T_S = 10.0   # COM_DL_LOSS_T: the 3 s outage (and the second or two until a heartbeat
+                 # gets through after it) stays several seconds short of it
+
+
 def test_hover_rides_out_a_3_s_outage_and_a_long_one_trips_the_link_loss_failsafe(spawn):
-    # The outages and the loss timer run on wall time (link timers); at a bounded speed they
-    # are a bounded stretch of flight. At max speed a fast host (40×) hovered seven simulated
-    # minutes through them, long enough for the height estimate to drift a metre.
-    pair = start_pair(spawn, ap_args=("--param", "NAV_DLL_ACT=1", "--param", "COM_DL_LOSS_T=5"),
-                      speed="4")
+    # The outages and the loss timer run on wall time (link timers; the timer counts in the
+    # slower of the wall and the simulated clock); at a bounded speed they are a bounded
+    # stretch of flight. At max speed a fast host (40×) hovered seven simulated minutes
+    # through them, long enough for the height estimate to drift a metre.
+    pair = start_pair(spawn, ap_args=("--param", "NAV_DLL_ACT=1",
+                                      "--param", f"COM_DL_LOSS_T={LOSS_T_S:g}"), speed="4")
     v = pair.vehicle
     # The test watches on a clean link that is no ground station (no GCS heartbeat of its own:
     # a companion computer's); the operator's station is behind the proxy.
@@ -137,23 +142,38 @@ def test_hover_rides_out_a_3_s_outage_and_a_long_one_trips_the_link_loss_failsaf
             keep_observer_known(v)
             v.take_off(6.0, settle_s=2.0)
             mark, texts_mark = len(v.log), len(v.texts)
-            _, until = proxy.outage(3.0)
-            pump_for(v, 3.0 + 2.5)        # the outage, and what the vehicle sees after it
+            proxy.outage(3.0)
+            v.wait(lambda: not proxy.in_outage(), 30, "the end of the outage")
+            # Ridden out once the vehicle has heard the radio again (a heartbeat of the radio's,
+            # the only thing it sends, forwarded to the vehicle's port) and the radio the
+            # vehicle; a read on the clean link then brings in all the vehicle said before.
+            up, beats = proxy.stats.up.forwarded, radio.heartbeats
+            v.wait(lambda: proxy.stats.up.forwarded > up and radio.heartbeats > beats, 30,
+                   "the radio link back, both ways")
+            assert read_param(v, "COM_DL_LOSS_T") == LOSS_T_S
             assert not any(t.startswith("Failsafe") for t in v.texts[texts_mark:])
             assert modes(v, mark) == {FlightMode.LOITER}
             alts = [-d for _, _, _, d in v.truth[-50:]]
             assert min(alts) > 5.0 and max(alts) < 7.0      # kept hovering
-            beats = radio.heartbeats
-            pump_for(v, 1.5)
-            assert radio.heartbeats > beats                  # the radio link is back
-            proxy.outage(10.0)
+            # A long outage trips it, and only after COM_DL_LOSS_T of silence: the heartbeats
+            # after the short one did restart the timer (half of it is a bound no stall of
+            # ours can break: a slower host trips later, not sooner).
+            cut = time.monotonic()
+            proxy.outage(600.0)
             v.wait(lambda: "Failsafe activated: no ground station link" in v.texts[texts_mark:],
-                   30, "the link-loss failsafe")
+                   LOSS_T_S + 60, "the link-loss failsafe")
+            assert time.monotonic() - cut > LOSS_T_S / 2
             assert "Failsafe: Hold" in v.texts[texts_mark:]
             assert -v.truth[-1][3] > 5.0 and v.armed          # holding in the air
         finally:
             radio.close()
             v.close()
+
+
+def read_param(v, name: str) -> float:
+    mark = len(v.log)
+    v.gcs.mav.param_request_read_send(v.sysid, 1, name.encode(), -1)
+    return v.wait_message("PARAM_VALUE", lambda m: m.param_id == name, since=mark).param_value
 
 
 def keep_observer_known(v) -> None:

@@ -87,15 +87,15 @@ def test_autopilot_says_sensors_lost_keeps_serving_and_starts_afresh_on_a_new_si
     sim.kill()
     v.wait(lambda: "Sensors lost: no data from the simulator" in v.texts, SAY_WITHIN_S,
            "the sensor loss said")
-    ap.wait_output("sensors lost", 5.0)
+    ap.wait_output("sensors lost", 30.0)
     # Unhealthy sensors in SYS_STATUS, as with a dead IMU; the ground station still served.
     v.wait_message("SYS_STATUS", lambda m: not m.onboard_control_sensors_health & GYRO,
-                   timeout_s=10.0)
+                   timeout_s=30.0)    # (the wall-clock keep-alive's: simulated time stopped)
     assert v.set_param("MPC_XY_CRUISE", 6.0) == 6.0
     simulator(spawn_logged, i, name="simulator2")
     v.wait(lambda: "New simulator: flight stack restarted" in v.texts, 60, "the restart")
     assert "a new simulator" in ap.output()
-    v.wait(lambda: not v.armed, 10, "disarmed: that flight is over")
+    v.wait(lambda: not v.armed, 30, "disarmed: that flight is over")
     mark = len(v.log)
     v.wait_message("SYS_STATUS", since=mark)   # fresh health from the new sensors
     v.take_off(3.0, settle_s=1.0)               # and it flies again on the new simulator
@@ -139,7 +139,7 @@ def test_a_station_that_first_speaks_during_a_pause_still_sees_the_vehicles_heal
     finally:
         ctl.close()
     v = vehicles(i)      # the first word on the GCS link: after the pause began
-    status = v.wait_message("SYS_STATUS", timeout_s=5.0)
+    status = v.wait_message("SYS_STATUS", timeout_s=30.0)
     assert status.onboard_control_sensors_health & GYRO
-    v.wait(lambda: "PAUSED" in v.sim_values, 5.0, "the simulator's status")
+    v.wait(lambda: "PAUSED" in v.sim_values, 30.0, "the simulator's status")
     assert v.sim_values["PAUSED"] == 1.0 and v.sim_values["TIME_S"] == pytest.approx(9.0)
