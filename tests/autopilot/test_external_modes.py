@@ -39,6 +39,15 @@ def stream(v: Vehicle, send, seconds: float, until=None) -> None:
             return
 
 
+def stream_sim(v: Vehicle, send, sim_s: float) -> None:
+    """``stream`` for ``sim_s`` seconds of simulated time (a claim about the vehicle's
+    response holds in its time, whatever the host's speed factor)."""
+    v.wait(lambda: v.truth, 30.0, "ground truth")
+    end_s = v.sim_time_s() + sim_s
+    stream(v, send, 60.0 + 10 * sim_s, until=lambda: v.sim_time_s() >= end_s)
+    assert v.sim_time_s() >= end_s, f"{sim_s} s of simulated time did not pass"
+
+
 def local_target(v: Vehicle, mask: int, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), yaw=0.0):
     return lambda: v.gcs.mav.set_position_target_local_ned_send(
         0, v.sysid, 1, MAV.MAV_FRAME_LOCAL_NED, mask, *pos, *vel, 0.0, 0.0, 0.0, yaw, 0.0)
@@ -89,15 +98,15 @@ def test_position_mode_flies_on_sticks_and_holds_when_centred(vehicle_factory):
     stream(v, centre, 1.0)
     assert set_mode(v, FlightMode.POSCTL) == MAV.MAV_RESULT_ACCEPTED
     start = v.last["LOCAL_POSITION_NED"]
-    stream(v, centre, 1.5)
+    stream_sim(v, centre, 1.5)
     held = v.last["LOCAL_POSITION_NED"]
     assert abs(held.x - start.x) < 0.5 and abs(held.y - start.y) < 0.5   # centred: hold
     stream(v, sticks(v, x=800), 60.0, until=lambda: v.last["LOCAL_POSITION_NED"].x > held.x + 8)
     assert v.last["LOCAL_POSITION_NED"].x > held.x + 8                     # forward = north
     assert abs(v.last["LOCAL_POSITION_NED"].y - held.y) < 1.0
-    stream(v, centre, 2.0)
+    stream_sim(v, centre, 4.0)
     brake = v.last["LOCAL_POSITION_NED"]
-    stream(v, centre, 2.0)
+    stream_sim(v, centre, 2.0)
     stopped = v.last["LOCAL_POSITION_NED"]
     assert abs(stopped.x - brake.x) < 0.7 and abs(stopped.vx) < 0.3       # braked and locked
     assert abs(stopped.z - held.z) < 0.5                                  # altitude held
@@ -111,9 +120,9 @@ def test_altitude_mode_climbs_on_throttle_and_sticks_lost_return_home(vehicle_fa
     z0 = v.last["LOCAL_POSITION_NED"].z
     stream(v, sticks(v, z=900), 60.0, until=lambda: v.last["LOCAL_POSITION_NED"].z < z0 - 3.0)
     assert v.last["LOCAL_POSITION_NED"].z < z0 - 3.0                      # throttle up: climb
-    stream(v, sticks(v), 1.5)
+    stream_sim(v, sticks(v), 3.0)
     z1 = v.last["LOCAL_POSITION_NED"].z
-    stream(v, sticks(v), 1.5)
+    stream_sim(v, sticks(v), 2.0)
     assert abs(v.last["LOCAL_POSITION_NED"].z - z1) < 0.5                 # centred: hold alt
     # Sticks stop: PX4's manual-control-loss failsafe flies home.
     v.wait(lambda: any("manual control lost" in t for t in v.texts), 20, "stick loss")

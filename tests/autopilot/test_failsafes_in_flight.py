@@ -11,8 +11,10 @@ import pytest
 from autopilot.modes import FlightMode
 from gcs_scripts import mission_client
 from gcs_scripts.link import Link
+from quadsitl.airframe import GRAVITY_MPS2
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MISSION_TYPE_RALLY, MissionItem
 from simulator.params import ImuParams
+from tests.conftest import free_instance
 from tests.stack import MAV, Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -188,8 +190,8 @@ def test_gps_loss_lands_on_dead_reckoning(vehicle_factory):
 def test_degraded_motor_is_detected_and_lands(vehicle_factory):
     v = vehicle_factory(ap_args=AP_ARGS)
     airborne(v)
-    t0 = v.sim_time_s()
     v.set_sim_param("SIM_MOT2_EFF", 0.5)
+    t0 = v.sim_time_s()   # once the simulator has it: not the round trip's simulated time
     v.wait(lambda: "Failsafe activated: motor 2 degraded" in v.texts, 30, "motor detection")
     assert "Failsafe: Land" in v.texts
     detected_s = v.sim_time_s() - t0
@@ -202,17 +204,41 @@ def test_degraded_motor_is_detected_and_lands(vehicle_factory):
     assert not any("motor 1" in t or "motor 3" in t or "motor 4" in t for t in v.texts)
 
 
+LOST_MOTOR_TEXTS = ["Failsafe activated: motor 1 degraded", "Failsafe: Land",
+                    "Failsafe activated: motor 1 lost", "Failsafe: Land",
+                    "Disarmed by auto disarm on land"]
+
+
 def test_lost_motor_is_detected_and_reported_and_the_touchdown_measured(vehicle_factory):
     """Beyond PX4: yaw is given up and the thrust direction flown on three rotors. On this
-    airframe the two rotors left opposite each other need full thrust to hover, so the descent
-    is not soft: the test asserts detection and the reported touchdown, not a safe landing."""
+    airframe that does not save the vehicle: measured (the simulator's truth record), it
+    tumbles within half a second of the loss, before the detection (QS_MOT_DET_T) — rolling
+    at up to 14 rad/s, through 180° of tilt — and falls nearly straight down, at 12.7 m/s from
+    10 m (free fall: 14.0 m/s), the same without the three-rotor allocation or at full
+    throttle after the detection. So no attitude bound holds; the test asserts the detection
+    and its words in order, a fall in place no faster than free fall, and the touchdown."""
     v = vehicle_factory(ap_args=AP_ARGS)
     airborne(v, alt_m=10.0)
+    said = len(v.texts)
+    first = len(v.truth)
+    (n0, e0), height_m = v.truth[-1][1:3], v.truth_alt_m()
     v.set_sim_param("SIM_MOT1_EFF", 0.0)
+    t0 = v.sim_time_s()   # once the simulator has it: not the round trip's simulated time
     v.wait(lambda: "Failsafe activated: motor 1 lost" in v.texts, 30, "motor loss")
+    detected_s = v.sim_time_s() - t0
     touchdown = land_and_disarm(v, 180.0)
-    assert v.sim_values["TD_CNT"] >= 1 and touchdown > 0.0
-    print(f"lost motor: touchdown {touchdown:.2f} m/s")
+    assert v.texts[said:] == LOST_MOTOR_TEXTS, v.texts[said:]
+    assert detected_s < 4.0, detected_s    # measured 1.1 or 2.2 s (tumbling: the estimate dips)
+    assert v.sim_values["TD_CNT"] >= 1
+    # Down from the height it was lost at, with its thrust partly against the fall (and not
+    # pushed into the ground while upside down): slower than free fall, with margin over the
+    # measured 12.72–12.75 m/s in four runs.
+    free_fall_mps = math.sqrt(2.0 * GRAVITY_MPS2 * height_m)
+    assert 0.0 < touchdown < min(free_fall_mps, 13.5), (touchdown, free_fall_mps)
+    # Straight down: it landed where the motor went (measured 0.27–0.29 m away), no fly-away.
+    assert all(math.hypot(n - n0, e - e0) < 2.0 for _, n, e, _ in v.truth[first:])
+    print(f"lost motor: detected after {detected_s:.2f} s, touchdown {touchdown:.2f} m/s "
+          f"(free fall {free_fall_mps:.2f})")
 
 
 def test_flight_termination_stops_the_motors_and_says_so(vehicle_factory):
@@ -252,18 +278,55 @@ def test_return_goes_to_a_rally_point_nearer_than_home(vehicle_factory):
     assert touchdown < SAFE_TOUCHDOWN_MPS
 
 
-def test_link_loss_timer_does_not_trip_on_heartbeats_4_5_wall_seconds_apart_at_max_speed(
-        vehicle_factory):
-    """At max speed 4.5 wall seconds of heartbeat spacing are more simulated seconds than
-    COM_DL_LOSS_T = 5 s (from 1.2× real time on): a timer on simulated time alone trips; one
-    that also counts the link's wall clock must not."""
-    v = vehicle_factory(ap_args=AP_ARGS + ("--param", "NAV_DLL_ACT=3",
-                                           "--param", "COM_DL_LOSS_T=5"))
-    airborne(v)
-    v.heartbeat_period_s = 4.5
-    t0_wall, t0_sim = time.monotonic(), v.sim_time_s()
-    v.fly_for(60.0)
-    factor = (v.sim_time_s() - t0_sim) / (time.monotonic() - t0_wall)
-    assert factor > 1.2, f"only {factor:.1f}× real time: the test proves nothing"
-    assert not any("no ground station link" in t for t in v.texts)
-    assert v.custom_mode == FlightMode.LOITER.custom_mode and v.armed
+# The link-loss test's clock: the autopilot's wall clock (time.monotonic, its link timers'
+# clock) runs at this rate of the real one, so the simulator at max speed outruns it many
+# times over on any host; a late heartbeat's real seconds count a twentieth there.
+AP_WALL_RATE = 0.05
+SLOW_WALL_AUTOPILOT = """
+import runpy, sys, threading, time  # threading first: its own waits keep the real clock
+rate, real = float(sys.argv.pop(1)), time.monotonic
+t0 = real()
+time.monotonic = lambda: t0 + (real() - t0) * rate
+sys.argv[0] = "autopilot"
+runpy.run_module("autopilot", run_name="__main__", alter_sys=True)
+"""
+
+
+def test_link_loss_timer_does_not_trip_on_a_heartbeat_gap_within_it_in_wall_time(spawn):
+    """A gap between heartbeats longer than COM_DL_LOSS_T in simulated time but well within
+    it on the link's wall clock: a timer on simulated time alone trips, one that counts the
+    slower of the two clocks (offboard._elapsed) must not. Faster than real time is what
+    makes the two clocks differ, and a slow host's max speed may be slower than that (0.6×
+    measured on a loaded one); so the autopilot's wall clock is the test's, running at
+    AP_WALL_RATE of real time."""
+    timeout_s = 5.0
+    i = free_instance()
+    spawn("-c", SLOW_WALL_AUTOPILOT, str(AP_WALL_RATE), "--instance", str(i), "--quiet",
+          *AP_ARGS, "--param", "NAV_DLL_ACT=3", "--param", f"COM_DL_LOSS_T={timeout_s}")
+    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet")
+    v = Vehicle(i)
+    try:
+        v.take_off(8.0, settle_s=1.0)
+        v.heartbeats = False              # from now on this test sends the station's heartbeats
+        sent = []                         # (real wall s, simulated s) of each
+
+        def beat():
+            v.gcs.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            sent.append((time.monotonic(), v.sim_time_s()))
+
+        beat()
+        v.fly_for(1.5 * (timeout_s + 1.0))    # silence: longer than the timeout, simulated
+        beat()
+        v.fly_for(0.5)
+        wall_gap_s = (sent[1][0] - sent[0][0]) * AP_WALL_RATE   # on the autopilot's clock
+        sim_gap_s = sent[1][1] - sent[0][1]
+        # The premise, as flown: past the timeout in simulated time (a timer on it alone
+        # trips), half of it at most on the autopilot's wall clock.
+        assert sim_gap_s > timeout_s + 1.0 and wall_gap_s < timeout_s / 2, (sim_gap_s,
+                                                                            wall_gap_s)
+        assert not any("no ground station link" in t for t in v.texts), v.texts[-5:]
+        assert v.custom_mode == FlightMode.LOITER.custom_mode and v.armed
+        print(f"link loss: a gap of {sim_gap_s:.1f} s simulated, {wall_gap_s:.2f} s on the "
+              f"autopilot's wall clock")
+    finally:
+        v.close()

@@ -113,18 +113,21 @@ def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_
     """Simulator, autopilot and the log's writer thread on one CPU at full speed: the writer
     gets the CPU only when the loop lets it. Without the lockstep catch-up its queue filled
     and the log lost seconds at a time (the 120 s bench mission: 13,604 items dropped in 55
-    gaps over 0.1 s). A queue of 2,000 items (default 20,000) fills within this flight."""
+    gaps over 0.1 s). A queue of 2,000 items (default 20,000) fills within this flight (the
+    catch-up began 5 s after take-off, measured on a loaded host). The catch-up waits for
+    the writer as long as it takes (≤ 0.1 s a tick), so nothing is dropped however slow the
+    host or busy the core beside: measured so with a busy process on the same core."""
     v, _ = logging_vehicle(str(tmp_path), prefix=("taskset", "-c", "0"),
                            ap_args=("--log-queue", "2000"))
     take_off(v, 3.0)
-    v.fly_for(30.0)
+    v.fly_for(15.0)
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED
     v.wait(lambda: not v.armed, 30, "disarm")
     [path] = glob.glob(str(tmp_path / "*.mcap"))
     log = v.wait(lambda: closed_log(path), 60, "the log file closed")
     stamps_ns = [t for t, _ in log.decoded(topics.ESTIMATOR_STATE)]
     span_s = (stamps_ns[-1] - stamps_ns[0]) * 1e-9
-    assert span_s > 30.0
+    assert span_s > 15.0
     assert len(stamps_ns) == pytest.approx(span_s * TICK_HZ, rel=0.01)
     assert max(b - a for a, b in zip(stamps_ns, stamps_ns[1:])) < 3e9 / TICK_HZ
     stats = log.decoded(topics.RECORDER_STATS)[-1][1]

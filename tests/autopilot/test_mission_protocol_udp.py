@@ -466,44 +466,59 @@ def test_out_of_order_item_is_dropped_and_the_expected_one_re_requested(ap):
     first = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0)
     assert first is not None and first.seq == 0
     # Answer with item 2 (and a wrong version of it): the vehicle must ask for 0 again at once,
-    # not wait for its 250 ms retry.
-    sent_at = time.monotonic()
+    # not wait for its 250 ms retry — so before it answers the PING sent right after, which
+    # it does at once, in turn (order, not a wall-time window: a loaded host is slow to both).
     g.send(g.item_msg(_bad(items[2], z=99.0)))
-    again = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0)
-    assert again is not None and again.seq == 0
-    assert time.monotonic() - sent_at < 0.24  # the retry timer would take 0.25 s
+    g.conn.mav.ping_send(int(time.time() * 1e6), 100, 0, 0)   # (connect's PINGs count from 1)
+    again = g.wait(lambda m: g.for_me(m) and (m.get_type() == "MISSION_REQUEST_INT"
+                                              or m.get_type() == "PING" and m.seq == 100), 5.0)
+    assert again is not None and again.get_type() == "MISSION_REQUEST_INT", again
+    assert again.seq == 0
     ack, requests = g.upload(items, pending=again)  # the same upload carries on
     assert ack.type == MAV.MAV_MISSION_ACCEPTED
     assert sorted(set(requests)) == [0, 1, 2, 3, 4] and requests == sorted(requests)
     assert keys(g.download_items()) == keys(items)  # the stray item 2 left no trace
 
 
+def _answers_until_ping(g: MissionGcs, ping: int) -> list:
+    """The mission messages for us that come before the vehicle's answer to PING ``ping``
+    (it answers at once, after everything it was sent before)."""
+    got = []
+    while True:
+        m = g.wait(lambda m: g.for_me(m) and m.get_type() in (
+            "MISSION_REQUEST_INT", "MISSION_ACK", "PING"), 5.0)
+        assert m is not None, f"vehicle silent; so far {got}"
+        if m.get_type() == "PING":
+            if m.seq == ping:
+                return got
+            continue
+        got.append(m)
+
+
 def test_duplicated_items_are_ignored_and_each_item_is_asked_for_once(ap):
     items = survey(8)
     g = ap.gcs
     g.send(g.count_msg(len(items)))
-    requests, acks = [], []
-    deadline = time.monotonic() + 10
-    while not acks and time.monotonic() < deadline:
-        m = g.wait_mission(("MISSION_REQUEST_INT", "MISSION_ACK"), 0, 2.0)
-        assert m is not None, f"vehicle silent after requests {requests}"
-        if m.get_type() == "MISSION_ACK":
-            acks.append(m)
-            break
-        requests.append((m.seq, time.monotonic()))
+    m = g.wait_mission("MISSION_REQUEST_INT", 0, 5.0)
+    asked, answers = [], []
+    while m is not None and m.get_type() == "MISSION_REQUEST_INT":
+        asked.append(m.seq)
         g.send(g.item_msg(items[m.seq]))
         g.send(g.item_msg(items[m.seq]))  # every item twice, as a link that duplicates
-    assert [a.type for a in acks] == [MAV.MAV_MISSION_ACCEPTED]
-    seqs = [seq for seq, _ in requests]
-    assert sorted(set(seqs)) == list(range(len(items))) and seqs == sorted(seqs)
-    # A duplicate does not double the exchange: no request is answered twice at once. (The
-    # vehicle's own retry, 250 ms after a request, could repeat one on a loaded machine.)
-    repeats = [t1 - t0 for (s0, t0), (s1, t1) in zip(requests, requests[1:]) if s0 == s1]
-    assert all(dt > 0.2 for dt in repeats), repeats
-    # The duplicate of the last item arrives after the upload ended: it gets the same answer
-    # (the vehicle takes it for a GCS that lost our MISSION_ACK).
-    late = g.wait_mission("MISSION_ACK", 0, 1.0)
-    assert late is not None and late.type == MAV.MAV_MISSION_ACCEPTED
+        g.conn.mav.ping_send(int(time.time() * 1e6), 100 + len(asked), 0, 0)
+        # What the pair brought before the PING's answer: the next request (or the ACK). The
+        # vehicle's own 250 ms retry of this same item, if we were slow, is no answer to it.
+        got = [x for x in _answers_until_ping(g, 100 + len(asked))
+               if x.get_type() == "MISSION_ACK" or x.seq > m.seq]
+        answers.append([x.get_type() for x in got])
+        m = got[0] if got else g.wait_mission(("MISSION_REQUEST_INT", "MISSION_ACK"), 0, 2.0)
+    assert m is not None and m.type == MAV.MAV_MISSION_ACCEPTED
+    assert sorted(set(asked)) == list(range(len(items))) and asked == sorted(asked)
+    # A duplicate does not double the exchange: each pair got one request for the next item.
+    # The last pair's duplicate comes after the upload ended: it gets the same answer (the
+    # vehicle takes it for a GCS that lost our MISSION_ACK).
+    assert answers == [["MISSION_REQUEST_INT"]] * (len(items) - 1) + [["MISSION_ACK"] * 2], \
+        answers
     assert keys(g.download_items()) == keys(items)
 
 

@@ -21,7 +21,7 @@ def count_in_sim_time(v: Vehicle, type_: str, seconds: float) -> int:
     seen = []
     v.fly_for(0.5)
     start = v.sim_time_s()
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 60 + 10 * seconds   # wall time: any host's speed factor
     while v.sim_time_s() < start + seconds and time.monotonic() < deadline:
         for m in iter(lambda: v.gcs.recv_match(type=type_, blocking=False), None):
             seen.append(m)

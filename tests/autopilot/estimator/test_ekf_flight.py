@@ -338,18 +338,37 @@ def test_gps_loss_drops_the_aided_flag_and_the_return_resets(flight_tools):
 
 # ---------------------------------------------------------------- cost
 
+# The yardstick of the cost test: a step of a bare Python loop in a function, 15 ns on this
+# project's fast host (best of five runs of 200,000), where the budget is 100 µs: so about
+# 6,700 steps on any host, a slower one or one with a busy core slowing both alike.
+FAST_HOST_LOOP_STEP_S, BUDGET_S = 15e-9, 100e-6
+
+
+def _loop_step_s(steps: int = 200_000) -> float:
+    t0 = time.thread_time()
+    for _ in range(steps):
+        pass
+    return (time.thread_time() - t0) / steps
+
+
 def test_prediction_step_is_cheap_enough_for_20x_real_time(hover_flight, flight_tools):
-    """update_imu (output predictor + delayed EKF prediction) must stay well below 100 µs."""
+    """update_imu (output predictor + delayed EKF prediction) must stay well below 100 µs on
+    the fast host: measured in steps of a bare Python loop timed alongside (best of five
+    each), not in microseconds of whatever host runs the test, and both in this thread's
+    CPU time, which a busy core beside does not stretch as it does wall time."""
     fl = hover_flight
     ekf = new_ekf(flight_tools)
     flight_tools.run_flight(ekf, fl, stop_tick=2500)
     samples = fl.imu[2500:7500]
-    best = math.inf
+    best, step = math.inf, math.inf
     for rep in range(5):
+        step = min(step, _loop_step_s())
         chunk = samples[rep * 1000:(rep + 1) * 1000]
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for s in chunk:
             ekf.update_imu(s, flight_tools.IMU_DT_S)
-        best = min(best, (time.perf_counter() - t0) / len(chunk))
-    print(f"\nupdate_imu without fusion: {best * 1e6:.1f} µs")
-    assert best < 100e-6
+        best = min(best, (time.thread_time() - t0) / len(chunk))
+    steps = best / step
+    print(f"\nupdate_imu without fusion: {best * 1e6:.1f} µs = {steps:.0f} loop steps of "
+          f"{step * 1e9:.1f} ns (budget {BUDGET_S / FAST_HOST_LOOP_STEP_S:.0f})")
+    assert steps < BUDGET_S / FAST_HOST_LOOP_STEP_S, (best, step)
