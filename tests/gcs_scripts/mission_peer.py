@@ -28,7 +28,10 @@ class MissionProtocolTestPeer(LoopbackTestPeer):
         self.drop_request_seqs: set[int] = set()     # first request for these seqs is lost
         self.duplicate_request_seqs: set[int] = set()  # these requests are sent twice
         self.re_request = True                       # the vehicle's own re-request timer
-        self.request_timeout_s = 0.25                # the spec's item timeout
+        # The vehicle's re-request timer. The spec's item timeout is 250 ms, but a re-request
+        # the client did not need (a loaded host's delay) shows in the exact counts the tests
+        # check; the tests of the timer set the spec's value or shorter.
+        self.request_timeout_s = 1.0
         self.legacy_requests = False                 # ask with MISSION_REQUEST
         self.drop_item_seqs: set[int] = set()        # download: first request not answered
         self.nack_download: int | None = None        # answer MISSION_REQUEST_LIST with this

@@ -343,13 +343,15 @@ def results(out_dir) -> list[dict]:
         return json.load(f)
 
 
+# Six flights: every level of every listed factor among them (seed 4; checked below), which
+# is what the campaign machinery needs shown; each more flight of the hop only costs time.
 LOCAL = f"""
 [campaign]
-name = "local_20"
+name = "local_6"
 design = "monte_carlo"
-seed = 2
-runs = 20
-timeout_s = 90
+seed = 4
+runs = 6
+timeout_s = 120
 
 [factors]
 mission = ["{HOP}"]
@@ -374,8 +376,8 @@ inject = "worker_dies"
 
 @pytest.mark.integration
 @pytest.mark.slow
-@pytest.mark.timeout(280)
-def test_a_campaign_of_20_runs_on_the_local_cluster_reports_the_injected_failures(
+@pytest.mark.timeout(600)
+def test_a_campaign_on_the_local_cluster_flies_every_level_and_reports_the_injected_failures(
         tmp_path, capsys):
     out = tmp_path / "out"
     started = time.monotonic()
@@ -383,16 +385,21 @@ def test_a_campaign_of_20_runs_on_the_local_cluster_reports_the_injected_failure
     wall = time.monotonic() - started
     recs = results(out)
     assert code == campaign.EXIT_FAILED_RUNS
-    assert len(recs) == 23
+    assert len(recs) == 9
     designed = [r for r in recs if not r["inject"]]
     bad = [(r["id"], r["reason"]) for r in designed if r["status"] != "completed"]
     assert not bad
+    levels = {k: {r["labels"][k] for r in designed}
+              for k in ("controller", "noise_scale", "inertia_error_pct", "motor_fault")}
+    assert levels == {"controller": {"pid", "composite", "nmpc"}, "noise_scale": {"1", "2"},
+                      "inertia_error_pct": {"0", "10"}, "motor_fault": {"none", "M2=0.9@4s"}}
     for r in designed:
         assert r["items_reached"] == r["items"] == 3
         assert 0 <= r["max_xtrack_m"] < 3 and 0 <= r["rms_xtrack_m"] <= r["max_xtrack_m"]
         assert r["xtrack_samples"] > 50
         assert 0 < r["td_speed_mps"] < 3 and r["td_count"] >= 1
-        assert 5 < r["sim_flight_s"] < 60 and 0 < r["wall_s"] < 90
+        assert 5 < r["sim_flight_s"] < 60                           # simulated: the hop
+        assert 0 < r["flight_wall_s"] < r["wall_s"]                 # the flight is in the run
     refused = next(r for r in recs if r["inject"] == "autopilot_refuses")
     assert refused["status"] == "failed"
     assert "autopilot exited with 2" in refused["reason"] and "QS_CTRL: 99" in refused["reason"]
@@ -401,14 +408,20 @@ def test_a_campaign_of_20_runs_on_the_local_cluster_reports_the_injected_failure
     died = next(r for r in recs if r["inject"] == "worker_dies")
     assert died["status"] == "failed" and "KilledWorker" in died["reason"]
     assert len({r["worker_pid"] for r in designed}) >= 2          # both workers flew
+    # ... at the same time. A run leases the first free vehicle instance and holds it until
+    # its processes are gone, so a second instance is used only while another run holds the
+    # first: two instances in use is two runs at once, whatever the host's speed. (Runs kept
+    # one after the other, e.g. by a shared lock, all fly on the first instance.)
+    assert len({r["instance"] for r in designed}) >= 2, [r["instance"] for r in recs]
     with open(out / "results.csv") as f:
-        assert len(list(csv.DictReader(f))) == 23
+        assert len(list(csv.DictReader(f))) == 9
     md = (out / "report.md").read_text()
-    assert "completed: 20, failed: 3" in md and "QS_CTRL: 99" in md
+    assert "completed: 6, failed: 3" in md and "QS_CTRL: 99" in md
     for name in ("controller", "noise_scale", "motor_fault", "mass_error_pct"):
         assert (out / f"by_{name}.png").stat().st_size > 5000
     with capsys.disabled():
-        print(f"\n[campaign] 23 runs (20 flights + 3 injected failures) in {wall:.1f} s wall")
+        print(f"\n[campaign] 9 runs (6 flights + 3 injected failures) in {wall:.1f} s wall, "
+              f"on instances {sorted({r['instance'] for r in designed})}")
 
 
 TINY = f"""

@@ -9,6 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs_scripts.link import LinkError, command_long, connect, pymavlink_device
+from tests.conftest import wait_for
 from tests.gcs_scripts.command_peer import LOST, CommandProtocolTestPeer, ack
 from tests.gcs_scripts.peer_link import PEER_COMPID, PEER_SYSID, LoopbackTestPeer
 
@@ -80,13 +81,23 @@ def test_no_heartbeat_is_a_clear_error_and_we_hello_fast_for_a_second_then_at_1_
         started = time.monotonic()
         with pytest.raises(LinkError, match=rf"no HEARTBEAT .* on {silent.url} within 3 s"):
             connect(silent.url, timeout_s=3.0)
-        assert 2.9 < time.monotonic() - started < 4.0
-        at = [t - started for t in silent.heartbeat_times]
+        waited = time.monotonic() - started
+        at = list(silent.heartbeat_times)
+    # The timeout cannot expire early (a deadline on the monotonic clock); late only by
+    # however long a loaded host takes to wake us, so the upper bound is generous: it is
+    # there to catch a wait that ignores the timeout (twice it, or forever).
+    assert 3.0 <= waited < 6.0, waited
     # A vehicle just starting misses the first hello: ten a second while it may be starting,
-    # then MAVLink's 1 Hz.
-    fast, slow = [t for t in at if t < 1.0], [t for t in at if t >= 1.0]
-    assert len(fast) >= 8 and all(b - a < 0.3 for a, b in zip(fast, fast[1:])), at
-    assert len(slow) in (1, 2, 3) and all(b - a > 0.9 for a, b in zip(slow, slow[1:])), at
+    # then MAVLink's 1 Hz. Told apart by the gaps between the hellos as the peer heard them,
+    # not by their wall-clock times (a loaded host shifts those; a gap of 0.1 s and one of
+    # 1 s stay far apart): short gaps first, then only long ones.
+    gaps = [b - a for a, b in zip(at, at[1:])]
+    burst = next((k for k, g in enumerate(gaps) if g > 0.5), len(gaps))
+    fast, slow = at[:burst + 1], at[burst + 1:]
+    assert len(fast) >= 7, at                        # ~10 in the first second (5 if at 5 Hz)
+    assert fast[-1] - fast[0] < 1.5, at              # for one second, not for two
+    assert 1 <= len(slow) <= 3, at                   # then on at 1 Hz until the 3 s are over
+    assert all(g > 0.8 for g in gaps[burst:]), at    # never faster again after the burst
 
 
 def test_refused_tcp_connection_is_a_link_error():
@@ -98,12 +109,19 @@ def test_refused_tcp_connection_is_a_link_error():
         connect(f"tcp:127.0.0.1:{port}", timeout_s=1)
 
 
-def run_command(script, timeout_s=0.2, retries=3):
+# The peer answers in a thread of this process within milliseconds; a timeout that a loaded
+# host's scheduling could outlast would turn "answered once" into a resend. 1 s costs nothing
+# where the peer answers, and the tests of lost commands pay it only per loss.
+def run_command(script, timeout_s=1.0, retries=3, heard=0):
+    """(CommandAck or LinkError, peer); ``heard``: wait until the peer has taken in that many
+    COMMAND_LONGs before it closes (it drops what is still unread then)."""
     with CommandProtocolTestPeer(script) as peer, connect(peer.url, timeout_s=5) as link:
         try:
-            return command_long(link, ARM, [1], timeout_s, retries), peer
+            result = command_long(link, ARM, [1], timeout_s, retries)
         except LinkError as exc:
-            return exc, peer
+            result = exc
+        wait_for(lambda: len(peer.commands) >= heard, 5.0)
+        return result, peer
 
 
 def test_command_answered_at_once_is_sent_once():
@@ -113,16 +131,17 @@ def test_command_answered_at_once_is_sent_once():
 
 
 def test_unanswered_command_is_resent_with_confirmation_counting_up():
-    result, peer = run_command([LOST, LOST, [ack(ACCEPTED)]])
+    result, peer = run_command([LOST, LOST, [ack(ACCEPTED)]], timeout_s=0.5)
     assert result.accepted and result.attempts == 3
     assert peer.commands == [(ARM, 0), (ARM, 1), (ARM, 2)]
 
 
 def test_in_progress_stops_resending_and_waits_for_the_final_result():
-    # Progress every 0.25 s, final result after 0.75 s: longer than one 0.5 s timeout.
-    script = [[ack(IN_PROGRESS, 0.0, 10), ack(IN_PROGRESS, 0.25, 50), ack(IN_PROGRESS, 0.5, 90),
-               ack(ACCEPTED, 0.75, 100)]]
-    result, peer = run_command(script, timeout_s=0.5)
+    # Progress every 0.3 s, final result after 0.9 s: longer than one 0.75 s timeout, while
+    # each report comes 0.45 s before the timeout would (room for a loaded host's delays).
+    script = [[ack(IN_PROGRESS, 0.0, 10), ack(IN_PROGRESS, 0.3, 50), ack(IN_PROGRESS, 0.6, 90),
+               ack(ACCEPTED, 0.9, 100)]]
+    result, peer = run_command(script, timeout_s=0.75)
     assert result.accepted and result.progress == 100
     assert peer.commands == [(ARM, 0)]
 
@@ -134,12 +153,12 @@ def test_refusal_is_returned_with_its_name_not_retried():
 
 
 def test_no_ack_after_all_retries_raises_naming_the_command():
-    result, peer = run_command([LOST] * 10, timeout_s=0.1, retries=2)
+    result, peer = run_command([LOST] * 10, timeout_s=0.2, retries=2, heard=3)
     assert isinstance(result, LinkError)
     assert "MAV_CMD_COMPONENT_ARM_DISARM: no COMMAND_ACK after 3 attempts" in str(result)
     assert [c for _, c in peer.commands] == [0, 1, 2]
 
 
 def test_in_progress_then_silence_raises():
-    result, _ = run_command([[ack(IN_PROGRESS, 0.0, 30)]], timeout_s=0.2)
+    result, _ = run_command([[ack(IN_PROGRESS, 0.0, 30)]], timeout_s=0.5)
     assert isinstance(result, LinkError) and "in progress (30 %)" in str(result)

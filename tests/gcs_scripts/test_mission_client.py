@@ -17,7 +17,10 @@ from tests.gcs_scripts.compare import same_items
 from tests.gcs_scripts.mission_peer import MissionProtocolTestPeer
 from tests.gcs_scripts.test_mission_file_roundtrip import HOME, full_fence, full_rally
 
-FAST = {"timeout_s": 0.3, "retries": 5}
+# For transfers where nothing is lost: the peer answers within milliseconds, so a long
+# timeout costs nothing, and a loaded host cannot make it expire into a resend (which the
+# exact message counts below would see). Loss tests set their own, shorter timeouts.
+FAST = {"timeout_s": 2.0, "retries": 5}
 SQUARE = read_mission_file(os.path.join(REPO, "mission_files", "seed001_square.plan")).mission
 
 
@@ -90,8 +93,10 @@ def test_dropped_request_is_recovered_by_our_retry(vehicle):
 def test_dropped_request_is_recovered_by_the_vehicles_re_request(vehicle):
     peer, link = vehicle
     peer.drop_request_seqs = {0, 3}
-    peer.request_timeout_s = 0.1
-    mission_client.upload(link, SQUARE, timeout_s=1.0, retries=2)
+    # The vehicle re-requests after 0.3 s, long before our 3 s timeout would resend, and not
+    # so soon that a loaded host's slow answer to a request that did arrive looks lost.
+    peer.request_timeout_s = 0.3
+    mission_client.upload(link, SQUARE, timeout_s=3.0, retries=2)
     assert peer.items_received == list(range(len(SQUARE)))
     assert same_items(peer.lists[0], SQUARE, float32=True)
 
@@ -133,6 +138,7 @@ def test_unanswered_count_is_resent_then_fails(vehicle):
         with connect(mute.url, timeout_s=5) as mute_link:
             with pytest.raises(MissionTransferError, match="no request for item 0 after 3 tries"):
                 mission_client.upload(mute_link, SQUARE, timeout_s=0.1, retries=2)
+            wait_for(lambda: len(mute.of_type("MISSION_COUNT")) >= 3, 5.0)   # all taken in
             assert len(mute.of_type("MISSION_COUNT")) == 3
 
 

@@ -71,7 +71,9 @@ def test_int32_parameters_use_bytewise_encoding(url, capsys):
 
 
 def test_unknown_parameter_is_reported(url, capsys):
-    code, _, err = params(url, capsys, "--timeout", "0.3", "--retries", "1", "get", "NOPE_PARAM")
+    # Both requests go unanswered by design; the vehicle's STATUSTEXT saying why must come
+    # within them (it comes within milliseconds: 0.6 s each leaves a loaded host room).
+    code, _, err = params(url, capsys, "--timeout", "0.6", "--retries", "1", "get", "NOPE_PARAM")
     assert code == 1 and "NOPE_PARAM: no PARAM_VALUE after 2 requests" in err
     assert "Unknown parameter NOPE_PARAM" in err
 

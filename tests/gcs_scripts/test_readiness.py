@@ -22,6 +22,22 @@ READY_PARAMS = ("--param", "NAV_DLL_ACT=2", "--param", "GF_ACTION=3",
                 "--param", "GF_MAX_HOR_DIST=200", "--param", "COM_LOW_BAT_ACT=3")
 
 
+# At speed 1 the vehicle's rates are wall-clock rates only while the host keeps real time; a
+# loaded or slow host lags behind it (measured on a loaded host: HEARTBEAT 0.68 Hz,
+# LOCAL_POSITION_NED 0.7 Hz, under the default minimums 0.8 and 0.8). The profile for these
+# tests takes minimums for a vehicle down to 0.4× real time (the defaults × 0.4); the
+# heartbeat's maximum, 1.5 Hz, stays: a vehicle heartbeating too fast still fails.
+LAGGING_HOST = """
+[heartbeat]
+min_hz = 0.32
+[telemetry]
+ATTITUDE = 2.0
+GLOBAL_POSITION_INT = 0.8
+SYS_STATUS = 0.2
+LOCAL_POSITION_NED = 0.32
+"""
+
+
 def readiness(*args: str, timeout_s: float = 240.0) -> tuple[int, str]:
     p = subprocess.run([sys.executable, "-m", "gcs_scripts.readiness", *args],
                        capture_output=True, text=True, timeout=timeout_s)
@@ -77,12 +93,17 @@ def test_compare_puts_two_runs_side_by_side_and_flags_differences():
 @pytest.mark.integration
 @pytest.mark.slow
 def test_full_check_with_flight_and_reboot_passes_against_this_sitl(spawn, tmp_path):
+    # Real time (speed 1): the profile's rates are wall-clock rates, as on hardware. Every
+    # check runs; the flight is shorter than the default profile's (a 5 s hold at 3 m): a 2 s
+    # hold at 2 m is as much a takeoff, a hold and a landing.
+    profile = tmp_path / "profile.toml"
+    profile.write_text(LAGGING_HOST + "[flight]\nalt_m = 2.0\nhold_s = 2.0\n")
     v = Vehicle.start(spawn, speed="1", ap_args=READY_PARAMS + ("--storage-dir",
                                                                  str(tmp_path / "store")))
     try:
         v.wait_message("HOME_POSITION", timeout_s=60)
         url = f"udpout:127.0.0.1:{18570 + v.instance}"
-        code, out = readiness("--connect", url, "--flight", "--reboot",
+        code, out = readiness("--connect", url, "--profile", str(profile), "--flight", "--reboot",
                               "--json", str(tmp_path / "r.json"),
                               "--junit", str(tmp_path / "r.xml"))
     finally:
@@ -93,6 +114,7 @@ def test_full_check_with_flight_and_reboot_passes_against_this_sitl(spawn, tmp_p
     for name in ("heartbeat", "param_round_trip", "param_persistence", "mission_round_trip",
                  "command_acks", "timesync", "failsafes", "takeoff_hold_land"):
         assert name in checks
+    assert checks["takeoff_hold_land"]["message"].startswith("took off to 2 m")   # the profile
     suite = ET.parse(tmp_path / "r.xml").getroot().find("testsuite")
     assert suite.get("failures") == "0" and int(suite.get("tests")) == len(checks)
     # The same report compared with itself: every check agrees.
@@ -172,8 +194,10 @@ def test_a_vehicle_broken_on_purpose_fails_the_matching_checks_naming_the_cause(
         v.wait_message("HOME_POSITION", timeout_s=60)
         # Heartbeats at 4 Hz instead of 1 Hz on the GCS link.
         assert v.command(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 250_000) == MAV.MAV_RESULT_ACCEPTED
+        profile = tmp_path / "profile.toml"
+        profile.write_text(LAGGING_HOST)
         code, out = readiness("--connect", f"udpout:127.0.0.1:{proxy.port}", "--reboot",
-                              "--json", str(tmp_path / "r.json"))
+                              "--profile", str(profile), "--json", str(tmp_path / "r.json"))
     finally:
         proxy.close()
         v.close()
@@ -182,7 +206,9 @@ def test_a_vehicle_broken_on_purpose_fails_the_matching_checks_naming_the_cause(
     failed = {n for n, c in checks.items() if c["status"] == FAIL}
     assert failed == {"heartbeat", "mission_round_trip", "failsafes", "param_persistence"}, out
     hz = float(re.search(r"HEARTBEAT at ([\d.]+) Hz", checks["heartbeat"]["message"]).group(1))
-    assert 3.5 < hz < 5.0, checks["heartbeat"]["message"]
+    # 4 Hz of simulated time; in wall time as much slower as the host lags (down to 0.4×, as
+    # the profile allows): above the 1.5 Hz maximum either way, never above 4 Hz (+ jitter).
+    assert 1.6 <= hz < 5.0, checks["heartbeat"]["message"]
     assert "uploaded 5 items, downloaded 4 (missing [4])" in checks["mission_round_trip"]["message"]
     assert "NAV_DLL_ACT = 0: none" in checks["failsafes"]["message"]
     assert "did not persist across a reboot" in checks["param_persistence"]["message"]

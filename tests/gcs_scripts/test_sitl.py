@@ -25,4 +25,6 @@ def test_two_vehicles_get_different_instances_and_a_bad_parameter_is_a_clear_err
     with SitlVehicle() as a:
         assert free_instance() != a.instance
         with pytest.raises(SitlError, match="NO_SUCH_PARAM"):
-            SitlVehicle(params={"NO_SUCH_PARAM": 1}).start(timeout_s=20.0)
+            # The autopilot exits at once naming it; the timeout is only the cap for a slow,
+            # loaded host's start (which then would be "no heartbeat", not the parameter).
+            SitlVehicle(params={"NO_SUCH_PARAM": 1}).start(timeout_s=60.0)

@@ -109,6 +109,10 @@ def test_parallel_search_flights_each_hold_a_cpu_when_vehicles_outnumber_the_cor
     monkeypatch.setattr(tune, "step_flight", step)
     monkeypatch.setattr(tune, "rate_step_flight", step)
     monkeypatch.setattr(tune, "pin_pairs", lambda count: count > 1)
+    # The CPU lock files in a directory of this test's own: on a shared machine another
+    # campaign, tune or experiment run holding the machine's CPU locks would leave none free.
+    from gcs_scripts import campaign_run
+    monkeypatch.setattr(campaign_run, "lock_dir", lambda: str(tmp_path))
     all_cpus = frozenset(os.sched_getaffinity(0))
     assert tune.main(["--method", "de", "--quick", "--workers", "2", *_args(tmp_path)]) == 0
     # The search's flights (ZN's gains among them) pinned, one CPU each; the held-out flights

@@ -26,11 +26,13 @@ def _tune(tmp_path) -> tuple[subprocess.CompletedProcess, float]:
            "--quick", "--seed", "1", "--out", str(tmp_path / "t.params"),
            "--state", str(tmp_path / "state.json")]
     start = time.monotonic()
-    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=280)
+    # A cap for a hung run, not a speed claim (the wall time is only printed): on a heavily
+    # loaded host (load average 13 on 2 cores) this test, two tunes and a vehicle, took 167 s.
+    p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
     return p, time.monotonic() - start
 
 
-@pytest.mark.timeout(420)
+@pytest.mark.timeout(900)
 def test_quick_tuning_run_writes_loadable_params_beats_zn_where_tuned_and_resumes(tmp_path):
     p, wall = _tune(tmp_path)
     assert p.returncode == 0, p.stderr[-3000:]

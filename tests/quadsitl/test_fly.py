@@ -8,7 +8,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -72,15 +71,20 @@ def test_bad_field_exits_2_naming_the_item_without_starting_anything(tmp_path):
     bad = tmp_path / "bad.plan"
     bad.write_text(json.dumps(plan), encoding="utf-8")
     report = tmp_path / "report"
-    started = time.monotonic()
-    code, out, err = quadsitl("fly", str(bad), "--instance", str(free_instance()),
-                              "--report", str(report), timeout_s=60)
+    i = free_instance()
+    # The instance's GCS port held by us: a vehicle cannot be started on it, and a start
+    # attempt (even the port check before one) would be refused naming the port instead of
+    # the file. Proves the order without a wall-clock bound (which a slow host stretches).
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 18570 + i))
+        code, out, err = quadsitl("fly", str(bad), "--instance", str(i),
+                                  "--report", str(report), timeout_s=120)
     assert code == 2
     assert f"quadsitl fly: error: {bad}: mission.items[2]: unsupported frame 99" in err
+    assert "in use" not in err
     assert "Traceback" not in err and "started" not in out
-    # Nothing was started: no process logs, no summary, and no time spent on a start-up.
+    # Nothing was started: no process logs, no summary.
     assert not report.exists() or not list(report.iterdir())
-    assert time.monotonic() - started < 30
 
 
 def test_busy_instance_exits_2_naming_the_port(tmp_path):

@@ -41,6 +41,20 @@ def children(pid: int) -> list[int]:
     return out
 
 
+def udp_bound(port: int) -> bool:
+    """Some process has UDP ``port`` bound (read from /proc: binding it to find out could
+    take it from the process about to bind it)."""
+    want = f":{port:04X}"
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table) as f:
+                if any(line.split()[1].endswith(want) for line in list(f)[1:]):
+                    return True
+        except OSError:
+            continue
+    return False
+
+
 def wait_until(predicate, timeout_s: float, what: str):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -79,7 +93,10 @@ def test_a_killed_quadsitl_run_takes_its_autopilot_and_simulator_with_it():
     with launched([sys.executable, *QUADSITL, "run", "--instance", str(i)]) as (run, pair):
         pair += wait_until(lambda: len(children(run.pid)) == 2 and children(run.pid), 30,
                            "the autopilot and the simulator")
-        time.sleep(1.0)                         # both past their start, flying lockstep
+        # Both past their start (their links bound, so past the death-signal request), however
+        # slow the host: killed earlier, they would stop by the "launcher already gone" check.
+        wait_until(lambda: udp_bound(18570 + i) and udp_bound(14600 + i), 120,
+                   "the autopilot's GCS link and the simulator's control link")
         assert all(alive(p) for p in pair)
         run.kill()                              # SIGKILL: it cannot stop them itself
         run.wait(10)
@@ -94,7 +111,9 @@ def test_a_process_whose_parent_is_not_the_named_launcher_outlives_its_parent():
     cmd = ["sh", "-c", f'"{sys.executable}" -m simulator --instance {i} --speed max --quiet; true']
     with launched(cmd) as (sh, sim):
         sim += wait_until(lambda: children(sh.pid), 30, "the simulator")
-        time.sleep(1.0)
+        # Past its start (the control link bound, so past exit_with_launcher), however slow
+        # the host: else it might outlive the shell only by not having asked anything yet.
+        wait_until(lambda: udp_bound(14600 + i), 120, "the simulator's control link")
         sh.kill()
         sh.wait(10)
         time.sleep(1.0)
