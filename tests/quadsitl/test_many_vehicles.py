@@ -13,7 +13,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as MAV
 
-from quadsitl.ports import instance_ports, port_free
+from quadsitl.ports import claim_instance, port_free, release_instance
 from tests.conftest import FIRST_INSTANCE, INSTANCES, REPO
 from tests.launcher import QUADSITL
 
@@ -24,9 +24,18 @@ HOLD_S = 3.0             # simulated
 
 
 def consecutive_free_instances(n: int) -> int:
+    """The first of ``n`` consecutive free instances, all leased to this test (conftest gives
+    them back at its end) so that no test running beside it starts a vehicle on one."""
     for first in range(FIRST_INSTANCE, FIRST_INSTANCE + INSTANCES - n + 1):
-        if all(port_free(p) for i in range(first, first + n) for p in instance_ports(i)):
+        held = []
+        for i in range(first, first + n):
+            if claim_instance([i]) is None:
+                break
+            held.append(i)
+        if len(held) == n:
             return first
+        for i in held:
+            release_instance(i)
     raise RuntimeError(f"no {n} consecutive free vehicle instances")
 
 
