@@ -70,9 +70,10 @@ def _spec(name, ctrl, states, noise, quick, which=("circle", "figure-eight"),
           kicks=tuple(KICKS), step=True):
     laps = _laps(quick)
     hold_s = 4.0 if quick else 8.0
-    # A kick's recovery is recorded for 6 s even when quick: with sensor noise the PID levels
-    # in ≈ 3 s, and a 4 s record left no margin (it sometimes ended first: "not levelled").
-    recover_s = 6.0 if quick else 8.0
+    # A kick's recovery is recorded for 8 s even when quick: with sensor noise the PID levels
+    # in ≈ 3 s, and a 4 s record left no margin (it sometimes ended first: "not levelled"),
+    # nor did 6 s on a loaded host, where the script held back stretches the kick.
+    recover_s = 8.0
     params = {"QS_NMPC_STATES": states} if ctrl == 2 else {}
     return FlightSpec(name, _script(laps, which, kicks, step, hold_s, recover_s),
                       controller=ctrl,
@@ -266,6 +267,10 @@ column checks who really flew.
             kr = kick_recovery(t, rpy, rec.fd.pos_ned_m.at(t), (0.0, 0.0, 0.0), HOLD, s.t0_s)
             at_release = np.degrees(rpy[0])
             sec.metrics[f"{ctrl}_{noise}_kick_{kname.split()[0]}_level_s"] = kr.level_time_s
+            # How long the kick's attitude was flown before the release: the script streams on
+            # the wall clock, so a host that holds it back stretches the kick past max_kick_s.
+            sec.metrics[f"{ctrl}_{noise}_kick_{kname.split()[0]}_held_s"] = (
+                s.t0_s - s.info["kick_t0_s"])
             if noise == "noise":
                 tk, vk = window(rec.fd.truth_rpy_rad, s.info["kick_t0_s"], s.t1_s)
                 kick_curves[(ctrl, kname)] = (tk - s.t0_s, np.degrees(vk))
