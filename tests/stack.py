@@ -4,6 +4,7 @@ link. Everything goes over loopback UDP."""
 from __future__ import annotations
 
 import math
+import socket
 import struct
 import time
 
@@ -12,6 +13,23 @@ from pymavlink.dialects.v20 import common as MAV
 
 from tests.conftest import free_instance
 
+
+
+SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)   # Linux's number; Python may lack it
+RECEIVE_BUFFER_BYTES = 8 << 20
+
+
+def deep_receive_buffer(sock: socket.socket) -> None:
+    """A receive buffer for seconds of a max-speed vehicle's traffic: a test process that a
+    loaded host deschedules for a moment must find the truth and telemetry waiting, not lost
+    (the default ≈ 200 KB holds a few hundred datagrams, a tenth of a second at 40× real
+    time). Root may exceed net.core.rmem_max; others get what it allows."""
+    for option in (SO_RCVBUFFORCE, socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, RECEIVE_BUFFER_BYTES)
+            return
+        except OSError:
+            continue
 
 
 class Vehicle:
@@ -25,6 +43,8 @@ class Vehicle:
         self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + instance}",
                                               source_system=254, source_component=190,
                                               dialect="common")
+        for conn in (self.gcs, self.ctl):
+            deep_receive_buffer(conn.port)
         self.last: dict[str, object] = {}
         self.log: list = []   # every message from the vehicle, in arrival order
         self.command_mark = 0  # len(log) when the last command was sent
