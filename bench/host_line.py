@@ -35,9 +35,11 @@ def cpu_model() -> str:
 
 
 def python_loop_s() -> float:
+    """The loop at module level, as ``python -c "for i in range(10_000_000): pass"`` runs it
+    (the figures quoted for hosts are of that; inside a function it runs ≈ 2× faster)."""
+    code = compile(f"for i in range({LOOP_STEPS}): pass", "<host loop>", "exec")
     t0 = time.perf_counter()
-    for _ in range(LOOP_STEPS):
-        pass
+    exec(code, {})
     return time.perf_counter() - t0
 
 

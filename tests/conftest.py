@@ -17,6 +17,21 @@ from quadsitl.ports import claim_instance, held_instances, release_instance
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def pytest_configure(config):
+    """Under pytest-xdist, with no more workers than CPUs, each worker and every process it
+    starts keep to a CPU of their own. A vehicle whose two processes see several CPUs
+    busy-polls the lockstep link (autopilot/node.py, simulator/node.py ``spin_s``); two such
+    vehicles on two cores spin against each other, and both crawl. On one CPU they hand over
+    without polling: measured on the bench, 23.5× real time pinned against 44× alone on two
+    cores, so two workers fly as fast in all as one, and the tests that wait on wall time
+    overlap with the others."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0") or 0)
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if worker.startswith("gw") and 1 < count <= len(cpus):
+        os.sched_setaffinity(0, {cpus[int(worker[2:]) % len(cpus)]})
+
+
 # Instances 20..59 only: instance i's API link sends to 14540+i, which is instance (i-40)'s
 # API bind port (PX4's numbering overlaps the same way), so a 40-wide range never cross-talks.
 FIRST_INSTANCE, INSTANCES = 20, 40
