@@ -113,12 +113,13 @@ def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_
     """Simulator, autopilot and the log's writer thread on one CPU at full speed: the writer
     gets the CPU only when the loop lets it. Without the lockstep catch-up its queue filled
     and the log lost seconds at a time (the 120 s bench mission: 13,604 items dropped in 55
-    gaps over 0.1 s). A queue of 2,000 items (default 20,000) fills within this flight (the
-    catch-up began 5 s after take-off, measured on a loaded host). The catch-up waits for
+    gaps over 0.1 s). A queue of 300 items (default 20,000) fills within this flight on any
+    host (2,000 filled 5 s after take-off on a loaded host, and not in 15 s on a fast one
+    with a CPU to itself, when nothing was tested). The catch-up waits for
     the writer as long as it takes (≤ 0.1 s a tick), so nothing is dropped however slow the
     host or busy the core beside: measured so with a busy process on the same core."""
     v, _ = logging_vehicle(str(tmp_path), prefix=("taskset", "-c", "0"),
-                           ap_args=("--log-queue", "2000"))
+                           ap_args=("--log-queue", "300"))
     take_off(v, 3.0)
     v.fly_for(15.0)
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED

@@ -94,10 +94,16 @@ def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn,
         # The vehicle's PARAM_VALUE echo reaches every station on the link.
         assert watcher.wait_message("PARAM_VALUE", lambda m: m.param_id == "MIS_TAKEOFF_ALT",
                                     since=mark).param_value == 6.5
-        mp.send("param fetch MIS_TAKEOFF_ALT")
-        mp.expect("MIS_TAKEOFF_ALT", 20)
-        mp.send("param show MIS_TAKEOFF_ALT")
-        shown = mp.expect("MIS_TAKEOFF_ALT", 10)
+        # MAVProxy's own table catches up with the vehicle's echo when its process gets to it
+        # (a loaded host: later than the watcher): ask until it shows the new value.
+        deadline = time.monotonic() + 60.0
+        while True:
+            mp.send("param show MIS_TAKEOFF_ALT")
+            shown = mp.expect("MIS_TAKEOFF_ALT", 10)
+            if "6.5" in shown or time.monotonic() > deadline:
+                break
+            mp.send("param fetch MIS_TAKEOFF_ALT")
+            time.sleep(0.5)
         assert "6.5" in shown, mp.transcript[-10:]
         mission = os.path.join(REPO, "mission_files", "seed001_square.waypoints")
         mp.send(f"wp load {mission}")
