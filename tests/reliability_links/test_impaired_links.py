@@ -142,6 +142,7 @@ def test_hover_rides_out_a_3_s_outage_and_a_long_one_trips_the_link_loss_failsaf
             keep_observer_known(v)
             v.take_off(6.0, settle_s=2.0)
             mark, texts_mark = len(v.log), len(v.texts)
+            t_outage_s = v.sim_time_s()
             proxy.outage(3.0)
             v.wait(lambda: not proxy.in_outage(), 30, "the end of the outage")
             # Ridden out once the vehicle has heard the radio again (a heartbeat of the radio's,
@@ -153,8 +154,10 @@ def test_hover_rides_out_a_3_s_outage_and_a_long_one_trips_the_link_loss_failsaf
             assert read_param(v, "COM_DL_LOSS_T") == LOSS_T_S
             assert not any(t.startswith("Failsafe") for t in v.texts[texts_mark:])
             assert modes(v, mark) == {FlightMode.LOITER}
-            alts = [-d for _, _, _, d in v.truth[-50:]]
-            assert min(alts) > 5.0 and max(alts) < 7.0      # kept hovering
+            # Kept hovering: every truth sample from the outage on (by time, not the last 50: a
+            # busy core beside once left 50 samples reaching back to the take-off).
+            alts = [-d for t, _, _, d in v.truth if t >= t_outage_s]
+            assert alts and min(alts) > 5.0 and max(alts) < 7.0, alts[:5]
             # A long outage trips it, and only after COM_DL_LOSS_T of silence: the heartbeats
             # after the short one did restart the timer (half of it is a bound no stall of
             # ours can break: a slower host trips later, not sooner).
