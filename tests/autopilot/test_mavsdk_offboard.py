@@ -27,6 +27,8 @@ RADIUS_M, SPEED_MPS = 5.0, 2.0
 LOSS_S = 1.0
 SPEED = 5       # simulated seconds per wall second (see the test)
 LATENCY_S = 2.5   # the failsafe's text reaching us on a loaded host, on either clock
+STALL_S = 0.5     # simulated time between two of the script's setpoints that is a stall
+RECOVERY_S = 4.0  # back on the circle after one: k = 0.8/s takes 3 m off to 0.1 m in 4 s
 
 
 async def pumping(v: Vehicle):
@@ -50,7 +52,7 @@ def here(v: Vehicle) -> tuple[float, float, float]:
 
 async def fly(v: Vehicle) -> dict:
     pump = asyncio.create_task(pumping(v))
-    out: dict = {"corners": [], "circle": []}
+    out: dict = {"corners": [], "circle": [], "stalls_s": [], "judged_s": 0.0}
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     sdk = Mavsdk(config)
     await sdk.__aenter__()
@@ -78,10 +80,22 @@ async def fly(v: Vehicle) -> dict:
             out["corners"].append((target, here(v)))
         # A circle by velocity: tangential speed plus a radial correction, from ground truth,
         # the vehicle's simulated clock deciding the angle (as a script on the vehicle's time).
+        # The vehicle keeps flying the last setpoint whenever the script is descheduled: at 5×
+        # a loaded host's 0.7 s of wall time is 3.5 s of straight flight, 3 m off the circle.
+        # Such a stretch and the recovery after it are the host's, not the vehicle's; the
+        # circle goes on until a whole lap has been flown with the script on time.
         centre = (n0 + RADIUS_M, e0)   # we are on the circle, at its southern point
-        t_start = v.sim_time_s()
         lap_s = 2 * math.pi * RADIUS_M / SPEED_MPS
-        while v.sim_time_s() - t_start < 1.2 * lap_s:
+        t_start = last_t = v.sim_time_s()
+        judged_until = t_start + 0.2 * lap_s           # after the turn-in
+        while out["judged_s"] < lap_s and v.sim_time_s() - t_start < 4 * lap_s:
+            now = v.sim_time_s()
+            gap_s, last_t = now - last_t, now
+            if gap_s > STALL_S:
+                out["stalls_s"].append(gap_s)
+                judged_until = max(judged_until, now + RECOVERY_S)
+            elif now >= judged_until:
+                out["judged_s"] += gap_s
             n, e, _ = here(v)
             rn, re = n - centre[0], e - centre[1]
             r = math.hypot(rn, re) or 1e-6
@@ -89,10 +103,9 @@ async def fly(v: Vehicle) -> dict:
             k = 0.8 * (RADIUS_M - r)
             await offboard.set_velocity_ned(VelocityNedYaw(SPEED_MPS * tn + k * rn / r,
                                                            SPEED_MPS * te + k * re / r, 0.0, 0.0))
-            if v.sim_time_s() - t_start > 0.2 * lap_s:     # after the turn-in
+            if now >= judged_until:
                 out["circle"].append(r)
             await asyncio.sleep(0.02)
-        out["lap_angle_rad"] = 0.0
         out["stop_started"] = (time.monotonic(), v.sim_time_s())   # (wall s, simulated s)
     finally:
         await sdk.__aexit__(None, None, None)   # mavsdk_server ends: the stream stops
@@ -117,6 +130,8 @@ def test_mavsdk_offboard_square_by_position_circle_by_velocity_and_loss_failsafe
         assert abs(-reached[2] - ALT_M) < 0.5
     assert len(r["corners"]) == 4
     radii = r["circle"]
+    print(f"circle: {r['judged_s']:.1f} s judged, stalls (simulated s) {r['stalls_s']}")
+    assert r["judged_s"] >= 2 * math.pi * RADIUS_M / SPEED_MPS, r["stalls_s"]
     assert len(radii) > 20
     assert max(abs(x - RADIUS_M) for x in radii) < 1.0, (min(radii), max(radii))
     # The stream ran until we stopped (MAVSDK re-sends the last setpoint at 20 Hz) and had
