@@ -1,15 +1,22 @@
-"""Earth environment models: ISA atmosphere (troposphere) and a dipole geomagnetic field.
+"""Earth environment models: ISA atmosphere (troposphere) and the World Magnetic Model.
 
 Both the simulator (to synthesise barometer and magnetometer readings) and the autopilot
 (to turn pressure into altitude and to know which way magnetic north is) use these same
-functions, so any model error cancels between them; what matters is that they are
-smooth, cheap and physically plausible, not that they match a real survey.
+functions. The ISA is the standard atmosphere, whose error cancels between the two (a
+real barometer is calibrated against it too). The geomagnetic field is the real one, the
+World Magnetic Model 2025 (via pygeomag), so the autopilot's declination correction also
+matches a real compass, and the simulated magnetometer reads what a real one would at
+that place (Zurich: declination ≈ +3.5°, inclination ≈ 63.5°, 0.48 G in 2026).
 
 Plain ``math`` on floats throughout: the barometer model runs at 250 Hz of simulated time
-at ≥ 20× real time.
+at ≥ 20× real time. The field model is evaluated once per home; pygeomag is imported on
+first use, so importing this module stays cheap (but fails at once, clearly, if pygeomag
+is not installed).
 """
 from __future__ import annotations
 
+import _thread
+import importlib.util
 import math
 
 # --- ISA, troposphere (ICAO Doc 7488 / ISO 2533) ---------------------------------------
@@ -63,53 +70,83 @@ def isa_altitude_m(pressure_pa: float) -> float:
     return _ISA_T0_OVER_L * (1.0 - (pressure_pa / ISA_P0_PA) ** _ISA_INV_EXP)
 
 
-# --- Geomagnetic field: IGRF-14 (epoch 2025.0), degree 1 only -------------------------------
-# A degree-1 spherical-harmonic model is a tilted dipole centred on Earth's centre: its
-# horizontal component points along the great circle to the geomagnetic pole (80.79° N,
-# 72.76° W). It is deliberately crude: compared with the WMM/full IGRF it is off by a
-# few degrees of declination in many places and by more where the non-dipole field is
-# strong (Zurich: dipole −13.7°, WMM ≈ +3°; worse near the poles and over the South
-# Atlantic anomaly), and by ~10–20 % in intensity. That is fine here because the
-# simulator and the autopilot both use this exact model, so the autopilot's declination
-# correction matches the simulated sensor. Do not compare its output with a real compass.
-IGRF_REF_RADIUS_M = 6371200.0        # IGRF "magnetic reference spherical radius"
-IGRF2025_G10_NT = -29350.0
-IGRF2025_G11_NT = -1410.3
-IGRF2025_H11_NT = 4545.5
+# --- Geomagnetic field: World Magnetic Model 2025 (pygeomag) ----------------------------
+# NOAA/BGS's WMM2025, degree and order 12, evaluated by pygeomag (a pure-Python port of
+# NOAA's reference C code that ships the coefficient tables, so nothing is fetched at run
+# time). Its declination is within ~0.3–0.5° of a real compass away from local crustal
+# anomalies and the magnetic poles (the WMM2025 error model: 1σ ≈ 0.26° ⊕ 5417 nT / H).
+WMM_DECIMAL_YEAR = 2026.0            # the fixed epoch used when none is given (see below)
+WMM_VALID_YEARS = (2025.0, 2030.0)   # WMM2025's life span
 _NT_TO_GAUSS = 1e-5                  # 1 G = 1e-4 T = 1e5 nT
-_DEG = math.pi / 180.0
+_PYGEOMAG_MISSING = (
+    "quadsitl.earth needs the 'pygeomag' package (the World Magnetic Model 2025 behind "
+    "earth_field_ned_gauss); it is a dependency of quadsitl: install the project "
+    "(pip install -e .) or just pip install 'pygeomag>=1.1'")
+
+# Fail at import, not at the first GPS fix: the autopilot asks for the field only once it
+# has a home, in the middle of a run. find_spec does not import anything (pygeomag pulls
+# in typing and datetime, ~10 ms), so the real import stays lazy, in _wmm().
+if importlib.util.find_spec("pygeomag") is None:
+    raise ImportError(_PYGEOMAG_MISSING, name="pygeomag")
+
+_wmm_model = None
+# GeoMag.calculate keeps scratch arrays on the instance (the Legendre table), so two
+# threads must not evaluate the shared model at the same time. (_thread's lock is
+# threading.Lock itself, without importing threading: ~1 ms of import time.)
+_wmm_lock = _thread.allocate_lock()
 
 
-def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_m: float
+def _wmm():
+    """The WMM2025 model object, built on first use (coefficients from pygeomag's tables).
+
+    Call with ``_wmm_lock`` held."""
+    global _wmm_model
+    if _wmm_model is None:
+        try:
+            from pygeomag import GeoMag
+            from pygeomag.wmm.wmm_2025 import WMM_2025
+        except ImportError as exc:      # installed but broken, or too old (no WMM2025)
+            raise ImportError(_PYGEOMAG_MISSING, name="pygeomag") from exc
+        # Pinned to WMM2025 explicitly rather than pygeomag's default file, so a later
+        # pygeomag whose default is WMM2030 does not silently change the field.
+        _wmm_model = GeoMag(coefficients_data=WMM_2025)
+    return _wmm_model
+
+
+def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_m: float,
+                          decimal_year: float = WMM_DECIMAL_YEAR
                           ) -> tuple[float, float, float]:
-    """Geomagnetic field (north, east, down) in gauss at a geodetic point, dipole model.
+    """Geomagnetic field (north, east, down) in gauss at a geodetic point: WMM2025.
 
-    From the degree-1 potential V = a (a/r)² [g10 cos θ + (g11 cos λ + h11 sin λ) sin θ]
-    (θ colatitude, λ longitude, Schmidt semi-normalised P10 = cos θ, P11 = sin θ) and
-    B = −∇V:
-        X (north) = (a/r)³ [−g10 sin θ + (g11 cos λ + h11 sin λ) cos θ]
-        Y (east)  = (a/r)³ [ g11 sin λ − h11 cos λ]
-        Z (down)  = −2 (a/r)³ [g10 cos θ + (g11 cos λ + h11 sin λ) sin θ]
+    The World Magnetic Model 2025 (NOAA NCEI / BGS; spherical harmonics to degree 12 with
+    a linear secular variation), so the simulated magnetometer and the autopilot's
+    declination correction both match the real world: the same code would fly on real
+    compass data. Declination is east positive, inclination down positive, as
+    :func:`declination_rad` / :func:`inclination_rad` read them.
 
-    Simplifications, all far below the dipole's own error versus the real field:
-      * the geodetic latitude is used as the geocentric one (the difference is ≤ 0.19°,
-        which tilts the north/down components by the same angle);
-      * r = a + alt_m, i.e. a spherical Earth of the IGRF reference radius, keeping the
-        physical 1/r³ fall-off with altitude (ignoring the ellipsoid changes |B| by
-        ≤ 0.7 % at the poles, ≤ 0.4 % at the equator).
+    ``decimal_year`` is a *fixed* epoch, :data:`WMM_DECIMAL_YEAR` (2026.0) unless given:
+    in SITL the autopilot has no calendar (simulated time starts at zero), and the
+    simulator and the autopilot must agree on the field, so both use the default. The
+    field drifts by ~0.1–0.2°/yr of declination, far below the magnetometer's noise
+    budget. WMM2025 is valid for 2025.0–2030.0; outside that a ValueError is raised
+    rather than extrapolating the secular variation.
+
+    ``alt_m`` is taken as height above the WGS84 ellipsoid, as the WMM wants; passing the
+    height above mean sea level instead (what GPS fixes carry) shifts the point by the
+    geoid undulation (≤ ~100 m), which changes the field by < 0.01 %. WMM is specified
+    from −1 km to 850 km; outside that the same expansion is evaluated (it stays a valid
+    potential-field continuation above ground). Longitude may be given in any turn
+    (−170° = 190°).
+
+    Costs ~0.3 ms a call (pure Python) plus ~15 ms once for the import and the model's
+    set-up: meant for once per home, not per sensor sample.
     """
-    lat = lat_deg * _DEG
-    lon = lon_deg * _DEG
-    slat = math.sin(lat)           # = cos θ
-    clat = math.cos(lat)           # = sin θ
-    slon = math.sin(lon)
-    clon = math.cos(lon)
-    ratio = IGRF_REF_RADIUS_M / (IGRF_REF_RADIUS_M + alt_m)
-    scale = ratio * ratio * ratio * _NT_TO_GAUSS
-    g_eq = IGRF2025_G11_NT * clon + IGRF2025_H11_NT * slon
-    return (scale * (-IGRF2025_G10_NT * clat + g_eq * slat),
-            scale * (IGRF2025_G11_NT * slon - IGRF2025_H11_NT * clon),
-            -2.0 * scale * (IGRF2025_G10_NT * slat + g_eq * clat))
+    lo, hi = WMM_VALID_YEARS
+    if not lo <= decimal_year <= hi:
+        raise ValueError(f"WMM2025 is valid for {lo}–{hi}, got decimal_year {decimal_year!r}")
+    with _wmm_lock:
+        r = _wmm().calculate(glat=lat_deg, glon=lon_deg, alt=alt_m * 1e-3, time=decimal_year)
+    return (r.x * _NT_TO_GAUSS, r.y * _NT_TO_GAUSS, r.z * _NT_TO_GAUSS)
 
 
 def declination_rad(field_ned) -> float:

@@ -1,4 +1,4 @@
-"""ISA troposphere and the IGRF-2025 dipole field."""
+"""ISA troposphere and the World Magnetic Model 2025 field."""
 from __future__ import annotations
 
 import math
@@ -6,10 +6,8 @@ import math
 import pytest
 
 from quadsitl.earth import (
-    IGRF2025_G10_NT,
-    IGRF2025_G11_NT,
-    IGRF2025_H11_NT,
     ISA_TROPOPAUSE_PA,
+    WMM_DECIMAL_YEAR,
     declination_rad,
     earth_field_ned_gauss,
     inclination_rad,
@@ -84,103 +82,136 @@ def test_inverse_rejects_out_of_range_pressure(p_pa) -> None:
         isa_altitude_m(p_pa)
 
 
-# --- Dipole field ------------------------------------------------------------------------
-G10, G11, H11 = IGRF2025_G10_NT, IGRF2025_G11_NT, IGRF2025_H11_NT
-# Dipole strength B0 = sqrt(g10² + g11² + h11²) = 29733.37 nT = 0.2973337 G.
-B0_GAUSS = math.sqrt(G10 ** 2 + G11 ** 2 + H11 ** 2) * 1e-5
-# Northern geomagnetic pole (where the field points straight down): direction
-# −(g11, h11, g10)/B0 in ECEF → lat = asin(29350/B0) = 80.789°, lon = atan2(−4545.5, 1410.3)
-# = −72.763°.
-POLE_LAT_DEG = math.degrees(math.asin(-G10 / math.sqrt(G10 ** 2 + G11 ** 2 + H11 ** 2)))
-POLE_LON_DEG = math.degrees(math.atan2(-H11, -G11))
-ZURICH = (47.3977, 8.5456, 488.0)
+# --- World Magnetic Model 2025 ------------------------------------------------------------
+# Rows of NOAA NCEI's official WMM2025_TestValues.txt (shipped with the WMM2025
+# coefficients): decimal year, height above the WGS84 ellipsoid (km), geodetic latitude,
+# longitude (°), then X, Y, Z (north, east, down) and F in nT. They span the life span,
+# both hemispheres, the equator and the north pole's blackout zone.
+WMM2025_TEST_VALUES = [
+    (2025.0, 28, 89, -121, -255.388723, -1482.460628, 56194.288771, 56214.419888),
+    (2025.0, 65, 43, 93, 24299.852822, 210.517066, 50037.923998, 55626.621348),
+    (2025.0, 51, -33, 109, 21737.778822, -2090.274098, -52710.003920, 57054.752538),
+    (2025.0, 18, 0, 21, 29274.811882, 659.800118, -14316.722540, 32594.761714),
+    (2025.5, 63, 26, 81, 34802.613433, 308.431881, 30332.056989, 46166.554053),
+    (2025.5, 6, -36, -137, 23781.930678, 8786.698927, -32577.518648, 41280.516301),
+    (2027.5, 0, -13, -59, 21365.849306, -6732.560620, -6112.313520, 23220.406233),
+    (2029.5, 77, -18, 138, 31751.497580, 2472.257962, -34817.395113, 47186.021876),
+]
 
 
-def _unit(lat_deg: float, lon_deg: float) -> tuple[float, float, float]:
-    la, lo = math.radians(lat_deg), math.radians(lon_deg)
-    return (math.cos(la) * math.cos(lo), math.cos(la) * math.sin(lo), math.sin(la))
+@pytest.mark.parametrize("year,h_km,lat,lon,x_nt,y_nt,z_nt,f_nt", WMM2025_TEST_VALUES)
+def test_matches_noaa_wmm2025_test_values(year, h_km, lat, lon, x_nt, y_nt, z_nt, f_nt):
+    n, e, d = earth_field_ned_gauss(lat, lon, h_km * 1000.0, decimal_year=year)
+    # The file gives 6 decimals of nT; the port agrees to < 0.001 nT = 1e-8 G.
+    assert (n, e, d) == pytest.approx((x_nt * 1e-5, y_nt * 1e-5, z_nt * 1e-5), abs=1e-8)
+    assert math.sqrt(n * n + e * e + d * d) == pytest.approx(f_nt * 1e-5, abs=1e-8)
 
 
-def test_pole_location() -> None:
-    assert POLE_LAT_DEG == pytest.approx(80.789, abs=1e-3)
-    assert POLE_LON_DEG == pytest.approx(-72.763, abs=1e-3)
-    assert B0_GAUSS == pytest.approx(0.2973337, abs=1e-7)
+# Places, at the default epoch 2026.0: declination east positive, inclination, total
+# intensity, rounded from WMM2025 — in line with the figures NOAA's calculator publishes
+# (Zurich ≈ +3.3…3.5°, 0.48 G; Boulder ≈ +7.5…8°; Sydney ≈ +12.8°; London ≈ +1°), and
+# the dipole model failed them all (Zurich −13.7°). Tolerance ±0.5° of angle (about the
+# WMM's own 1σ declination error there), 3 % of intensity. The exact check is the one
+# above, against NOAA's own test values.
+PLACES = [
+    # name,            lat,      lon,       alt_m,  decl°, incl°, F gauss
+    ("Zurich",         47.3977,   8.5456,   488.0,   3.5,  63.5, 0.484),
+    ("Boulder CO",     40.015,  -105.27,   1655.0,   7.7,  66.1, 0.512),
+    ("Sydney",        -33.8688,  151.2093,   50.0,  12.8, -64.4, 0.570),
+    ("London",         51.5074,   -0.1278,   11.0,   1.1,  66.5, 0.491),
+]
 
 
-@pytest.mark.parametrize("lon_deg", [-180.0, -120.0, -72.763, -30.0, 0.0, 45.0, 107.237, 170.0])
-def test_vertical_vanishes_on_geomagnetic_equator(lon_deg) -> None:
-    # Z ∝ g10 sin φ + (g11 cos λ + h11 sin λ) cos φ = 0  ⇒  tan φ = −(g11 cos λ + h11 sin λ)/g10.
-    lo = math.radians(lon_deg)
-    lat_deg = math.degrees(math.atan(-(G11 * math.cos(lo) + H11 * math.sin(lo)) / G10))
-    n, e, d = earth_field_ned_gauss(lat_deg, lon_deg, 0.0)
-    assert d == pytest.approx(0.0, abs=1e-15)
-    assert math.hypot(n, e) == pytest.approx(B0_GAUSS, rel=1e-12)   # |B| = B0 there
-    assert n > 0.0                                                  # horizontal, northward
-    assert inclination_rad((n, e, d)) == pytest.approx(0.0, abs=1e-12)
+@pytest.mark.parametrize("name,lat,lon,alt_m,decl_deg,incl_deg,total_gauss", PLACES)
+def test_real_world_places(name, lat, lon, alt_m, decl_deg, incl_deg, total_gauss) -> None:
+    field = earth_field_ned_gauss(lat, lon, alt_m)
+    assert math.degrees(declination_rad(field)) == pytest.approx(decl_deg, abs=0.5), name
+    assert math.degrees(inclination_rad(field)) == pytest.approx(incl_deg, abs=0.5), name
+    assert math.hypot(*field) == pytest.approx(total_gauss, rel=0.03), name
 
 
-def test_pole_is_twice_equator() -> None:
-    n, e, d = earth_field_ned_gauss(POLE_LAT_DEG, POLE_LON_DEG, 0.0)
-    assert math.hypot(n, e) == pytest.approx(0.0, abs=1e-12)
-    assert d == pytest.approx(2.0 * B0_GAUSS, rel=1e-12)           # 0.5947 G, straight down
-    n, e, d = earth_field_ned_gauss(-POLE_LAT_DEG, POLE_LON_DEG + 180.0, 0.0)
-    assert d == pytest.approx(-2.0 * B0_GAUSS, rel=1e-12)          # straight up in the south
-    # Geographic pole vs geographic equator: roughly 2× too (the dipole is tilted 9.2°).
-    pole = math.hypot(*earth_field_ned_gauss(90.0, 0.0, 0.0))
-    equator = math.hypot(*earth_field_ned_gauss(0.0, 0.0, 0.0))
-    assert pole / equator == pytest.approx(2.0, rel=0.03)
-
-
-def test_zurich() -> None:
-    field = earth_field_ned_gauss(*ZURICH)
-    n, e, d = field
+def test_zurich_is_east_not_the_dipole_west() -> None:
+    # The old degree-1 (tilted dipole) model gave −13.7° here; the real field is ≈ +3.5°.
+    field = earth_field_ned_gauss(47.37, 8.54, 408.0)
     decl = math.degrees(declination_rad(field))
-    incl = math.degrees(inclination_rad(field))
-    total = math.sqrt(n * n + e * e + d * d)
-    assert -15.0 < decl < 15.0 and n > 0.0
-    assert 55.0 < incl < 75.0 and d > 0.0
-    assert 0.4 < total < 0.6
-    # Hand-worked with dipole geometry (independent of the harmonic formulas):
-    # * the horizontal field points along the great circle to the geomagnetic pole, so the
-    #   declination is the initial bearing Zurich → (80.789° N, 72.763° W) = −13.67°;
-    la1, lo1 = math.radians(ZURICH[0]), math.radians(ZURICH[1])
-    la2, lo2 = math.radians(POLE_LAT_DEG), math.radians(POLE_LON_DEG)
-    bearing = math.atan2(math.sin(lo2 - lo1) * math.cos(la2),
-                         math.cos(la1) * math.sin(la2)
-                         - math.sin(la1) * math.cos(la2) * math.cos(lo2 - lo1))
-    assert decl == pytest.approx(math.degrees(bearing), abs=1e-9)
-    assert decl == pytest.approx(-13.67, abs=0.01)
-    # * with magnetic latitude λm = asin(site · pole): tan I = 2 tan λm and
-    #   |B| = B0 (a/r)³ sqrt(1 + 3 sin² λm).
-    s_m = sum(a * b for a, b in zip(_unit(*ZURICH[:2]), _unit(POLE_LAT_DEG, POLE_LON_DEG)))
-    lam_m = math.asin(s_m)
-    assert incl == pytest.approx(math.degrees(math.atan(2.0 * math.tan(lam_m))), abs=1e-9)
-    ratio3 = (6371200.0 / (6371200.0 + ZURICH[2])) ** 3
-    assert total == pytest.approx(B0_GAUSS * ratio3 * math.sqrt(1 + 3 * s_m * s_m), rel=1e-12)
-    assert incl == pytest.approx(65.75, abs=0.01)
-    assert total == pytest.approx(0.4845, abs=1e-4)
+    assert 3.0 < decl < 4.0
+    assert field[0] > 0.0 and field[1] > 0.0 and field[2] > 0.0     # north, east, down
+    assert math.hypot(*field) == pytest.approx(0.48, rel=0.02)
 
 
-def test_southern_hemisphere_points_up() -> None:
-    field = earth_field_ned_gauss(-33.8688, 151.2093, 50.0)      # Sydney
-    assert field[2] < 0.0
-    assert math.degrees(inclination_rad(field)) < -50.0
+def test_default_epoch_is_2026() -> None:
+    assert WMM_DECIMAL_YEAR == 2026.0
+    here = (47.3977, 8.5456, 488.0)
+    assert earth_field_ned_gauss(*here) == earth_field_ned_gauss(*here, decimal_year=2026.0)
+    # Secular variation: Zurich's declination grows by roughly +0.2°/yr in 2025–2030.
+    d_2025 = math.degrees(declination_rad(earth_field_ned_gauss(*here, decimal_year=2025.0)))
+    d_2030 = math.degrees(declination_rad(earth_field_ned_gauss(*here, decimal_year=2030.0)))
+    assert 0.1 < (d_2030 - d_2025) / 5.0 < 0.3
 
 
-def test_inverse_cube_altitude_dependence() -> None:
+@pytest.mark.parametrize("year", [2024.99, 2030.01, 2040.0, math.nan])
+def test_rejects_dates_outside_the_model_life_span(year) -> None:
+    with pytest.raises(ValueError, match="WMM2025"):
+        earth_field_ned_gauss(47.0, 8.0, 0.0, decimal_year=year)
+
+
+def test_hemispheres_and_dip_poles() -> None:
+    assert earth_field_ned_gauss(-33.8688, 151.2093, 50.0)[2] < 0.0    # points up, south
+    assert earth_field_ned_gauss(47.0, 8.0, 0.0)[2] > 0.0              # down, north
+    # NOAA's WMM2025 dip poles at 2025.0 (where the field is vertical): 85.762° N 139.298° E
+    # and 63.851° S 135.078° E.
+    north = earth_field_ned_gauss(85.762, 139.298, 0.0, decimal_year=2025.0)
+    south = earth_field_ned_gauss(-63.851, 135.078, 0.0, decimal_year=2025.0)
+    assert math.degrees(inclination_rad(north)) > 89.9
+    assert math.degrees(inclination_rad(south)) < -89.9
+    # Near the geographic north pole it is almost vertical too (blackout zone, H < 2000 nT).
+    assert math.degrees(inclination_rad(earth_field_ned_gauss(89.0, -121.0, 28e3))) > 88.0
+    # The geographic poles themselves (a special case of the recursion) stay finite.
+    for lat in (90.0, -90.0):
+        assert all(math.isfinite(c) for c in earth_field_ned_gauss(lat, 0.0, 0.0))
+
+
+def test_altitude_dependence_is_roughly_inverse_cube() -> None:
+    # Dominated by the dipole (∝ r⁻³); the higher degrees fall faster (∝ r⁻⁽ⁿ⁺²⁾), so the
+    # total falls a little faster than (a/r)³ — within a few % at 100 km.
     a = 6371200.0
-    f0 = earth_field_ned_gauss(10.0, 20.0, 0.0)
-    for alt_m in (100.0, 10_000.0, a):                          # at alt = a: (1/2)³ = 1/8
-        f = earth_field_ned_gauss(10.0, 20.0, alt_m)
-        k = (a / (a + alt_m)) ** 3
-        assert f == pytest.approx(tuple(k * c for c in f0), rel=1e-12)
-    assert math.hypot(*earth_field_ned_gauss(10.0, 20.0, a)) == pytest.approx(
-        math.hypot(*f0) / 8.0, rel=1e-12)
+    f0 = math.hypot(*earth_field_ned_gauss(10.0, 20.0, 0.0))
+    f100 = math.hypot(*earth_field_ned_gauss(10.0, 20.0, 100_000.0))
+    assert f100 / f0 == pytest.approx((a / (a + 100_000.0)) ** 3, rel=0.03)
+    assert f100 < f0
+    # A drone's climb of 100 m changes the field by ~5e-5: negligible, but monotonic.
+    assert math.hypot(*earth_field_ned_gauss(10.0, 20.0, 100.0)) < f0
 
 
 def test_longitude_periodic() -> None:
     assert earth_field_ned_gauss(30.0, -170.0, 0.0) == pytest.approx(
-        earth_field_ned_gauss(30.0, 190.0, 0.0), abs=1e-15)
+        earth_field_ned_gauss(30.0, 190.0, 0.0), abs=1e-12)
+
+
+def test_thread_safe() -> None:
+    # GeoMag.calculate keeps scratch state on the model; the module serialises calls.
+    import concurrent.futures
+    points = [(lat, lon, 0.0) for lat in (-60.0, -20.0, 10.0, 47.0, 70.0)
+              for lon in (-150.0, -30.0, 8.0, 120.0)]
+    expected = [earth_field_ned_gauss(*p) for p in points]
+    with concurrent.futures.ThreadPoolExecutor(8) as pool:
+        got = list(pool.map(lambda p: earth_field_ned_gauss(*p), points * 5))
+    assert got == expected * 5
+
+
+def test_missing_pygeomag_fails_at_import_with_a_clear_message() -> None:
+    import subprocess
+    import sys
+    # sys.modules[name] = None is how Python spells "not importable" (find_spec → None).
+    code = ("import sys\n"
+            "sys.modules['pygeomag'] = None\n"
+            "try:\n"
+            "    import quadsitl.earth\n"
+            "except ImportError as exc:\n"
+            "    print(exc)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, check=True).stdout
+    assert "needs the 'pygeomag' package" in out and "pip install" in out
 
 
 def test_angle_helpers_signs() -> None:
