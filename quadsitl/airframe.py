@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
@@ -37,6 +37,9 @@ class Rotor:
     inertia_kgm2: float
     time_constant_s: float
     max_speed_radps: float
+    # PX4's THR_MDL_FAC: static thrust / max = f·c² + (1−f)·c for command c. 1: rotor speed
+    # linear in the command (thrust quadratic), 0: thrust linear in the command. Optional.
+    thrust_model_factor: float = field(default=1.0, metadata={"optional": True})
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,46 @@ class Airframe:
         return (b.inertia_xx_kgm2, b.inertia_yy_kgm2, b.inertia_zz_kgm2)
 
 
+def thrust_fraction(cmd: float, factor: float) -> float:
+    """Static thrust over its maximum at motor command ``cmd`` in [0, 1] (PX4's thrust model,
+    THR_MDL_FAC = ``factor``): f·c² + (1−f)·c."""
+    return factor * cmd * cmd + (1.0 - factor) * cmd
+
+
+def command_for_thrust_fraction(frac: float, factor: float) -> float:
+    """The command c in [0, 1] with ``thrust_fraction(c, factor) == frac`` (clipped to [0, 1]).
+
+    The root of f·c² + (1−f)·c − t = 0 written as 2t / ((1−f) + sqrt((1−f)² + 4·f·t)), which
+    has no cancellation for small f (the textbook form divides by 2f); f = 1 is sqrt(t), f = 0 t.
+    """
+    if not frac > 0.0:
+        return 0.0
+    if frac >= 1.0:
+        return 1.0
+    if factor == 1.0:
+        return math.sqrt(frac)
+    a = 1.0 - factor
+    return 2.0 * frac / (a + math.sqrt(a * a + 4.0 * factor * frac))
+
+
+def hover_command(airframe: "Airframe") -> float:
+    """Motor command at which the rotors' total static thrust is m·g (level hover, no wind,
+    rotors at their steady speed): the root of the thrust model at m·g / (n·T_max).
+
+    AirframeError if the rotors cannot lift the vehicle (thrust-to-weight ≤ 1).
+    """
+    frac = airframe.body.mass_kg * GRAVITY_MPS2 / (len(airframe.rotors)
+                                                    * airframe.max_rotor_thrust_n)
+    if not frac < 1.0:
+        raise AirframeError(f"{airframe.name}: thrust-to-weight {1.0 / frac:.3f} cannot hover")
+    return command_for_thrust_fraction(frac, airframe.rotor.thrust_model_factor)
+
+
+def _optional(f) -> bool:
+    """A field the file may leave out: declared with a default and ``optional`` metadata."""
+    return bool(f.metadata.get("optional")) and f.default is not MISSING
+
+
 def _build(cls, table: object, where: str):
     if not isinstance(table, dict):
         raise AirframeError(f"{where}: expected a table")
@@ -108,11 +151,13 @@ def _build(cls, table: object, where: str):
     unknown = sorted(set(table) - names)
     if unknown:
         raise AirframeError(f"{where}: unknown key(s) {', '.join(unknown)}")
-    missing = sorted(names - set(table))
+    missing = sorted(names - set(table) - {f.name for f in fields(cls) if _optional(f)})
     if missing:
         raise AirframeError(f"{where}: missing key(s) {', '.join(missing)}")
     values = {}
     for f in fields(cls):
+        if f.name not in table:
+            continue   # optional: the dataclass default
         v = table[f.name]
         if f.type in ("float", float):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -149,9 +194,12 @@ def parse_airframe(doc: dict, where: str = "airframe") -> Airframe:
     rotor = _build(Rotor, doc["rotor"], f"{where}: rotor")
     contact = _build(Contact, doc["contact"], f"{where}: contact")
     battery = _build(Battery, doc["battery"], f"{where}: battery")
+    if not 0.0 <= rotor.thrust_model_factor <= 1.0:
+        raise AirframeError(f"{where}: rotor.thrust_model_factor must be in [0, 1], "
+                            f"got {rotor.thrust_model_factor!r}")
     _check_positive(body, f"{where}: body", allow_zero=("angular_drag_nmsprad", "drag_x_nspm",
                                                         "drag_y_nspm", "drag_z_nspm"))
-    _check_positive(rotor, f"{where}: rotor", allow_zero=("inertia_kgm2",))
+    _check_positive(rotor, f"{where}: rotor", allow_zero=("inertia_kgm2", "thrust_model_factor"))
     _check_positive(contact, f"{where}: contact")
     _check_positive(battery, f"{where}: battery")
     if battery.propulsion_efficiency > 1.0:

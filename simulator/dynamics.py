@@ -6,8 +6,10 @@ Input u (17): motor commands [0, 1] (4), wind velocity NED (3, m/s), external fo
 external torque FRD (3, N·m), motor efficiency multipliers (4, 0 = failed rotor).
 
 Physics (seed 001 eq. (1)-(2) and seed 000, generalised to a full rigid body):
-- rotor i: commanded speed cmd_i·ω_max with first-order lag τ; thrust T_i = e_i·b·ω_i² along
-  −z_body, drag torque e_i·d·ω_i² about +z_body for CCW rotors (−z for CW);
+- rotor i: commanded speed ω_max·sqrt(f·c_i² + (1−f)·c_i) (PX4's thrust model, f =
+  ``rotor.thrust_model_factor``; f = 1, the default, is c_i·ω_max: speed linear in the command)
+  with first-order lag τ; thrust T_i = e_i·b·ω_i² along −z_body, so the steady static thrust is
+  T_max·(f·c_i² + (1−f)·c_i); drag torque e_i·d·ω_i² about +z_body for CCW rotors (−z for CW);
 - Euler's equation I·ω̇ = τ − ω×(I·ω) − ω×h_r − ḣ_r with h_r = J_r·Σ(−s_i·ω_i)·z_body the rotors'
   angular momentum (s_i = +1 CCW: its spin vector points up, −z_body), which is seed 001's
   gyroscopic term −(J_r/I_x)·θ̇·Ω, +(J_r/I_y)·φ̇·Ω with Ω = Σ(−s_i·ω_i);
@@ -86,7 +88,12 @@ def model_terms(af: Airframe) -> ModelTerms:
     inertia_inv = ca.diag(ca.vertcat(*[1.0 / i for i in af.inertia_diag_kgm2]))
     r_nb = _dcm(q)
 
-    omega_dot = (cmd * rot.max_speed_radps - omega) / rot.time_constant_s
+    f = rot.thrust_model_factor
+    if f == 1.0:   # speed linear in the command: the original expression, the same C and bits
+        omega_cmd = cmd * rot.max_speed_radps
+    else:          # static thrust b·ω² = T_max·(f·c² + (1−f)·c)
+        omega_cmd = rot.max_speed_radps * ca.sqrt(cmd * (f * cmd + (1.0 - f)))
+    omega_dot = (omega_cmd - omega) / rot.time_constant_s
     omega_sq = omega * omega
     thrust = eff * rot.thrust_coeff_nprs2 * omega_sq
     drag_torque = eff * rot.drag_coeff_nmprs2 * omega_sq

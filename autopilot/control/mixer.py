@@ -19,20 +19,25 @@ desaturation in thrust space with rotor thrust bounds [0, b·ω_max²]:
   beats yaw, and yaw is the first demand to be cut.
 - MC_AIRMODE = 1 (roll/pitch airmode): the collective may also be raised to keep roll/pitch.
 
-Rotor thrust → motor command: ``cmd = sqrt(T / T_max)`` (the simulator maps the command linearly
-to rotor speed, ω = cmd·ω_max, and thrust is b·ω²). The status reports, per torque axis, whether
-the delivered torque fell short of the demand in the positive or negative direction (PX4's
-unallocated torque), for the rate controller's anti-windup. Disarmed → all zeros; a non-finite
-demand → all zeros and ``valid=False``.
+Rotor thrust → motor command: the inverse of PX4's thrust model with THR_MDL_FAC = f,
+T / T_max = f·c² + (1−f)·c, so c = 2t / ((1−f) + sqrt((1−f)² + 4·f·t)) for t = T / T_max
+(quadsitl.airframe.command_for_thrust_fraction). The default f = 1 is ``cmd = sqrt(T / T_max)``,
+computed as before: the default airframe's simulator maps the command linearly to rotor speed,
+ω = cmd·ω_max, and thrust is b·ω². Set THR_MDL_FAC to the airframe's
+``rotor.thrust_model_factor`` (``MixerParams.for_airframe``) for a frame whose thrust curve
+differs. The status reports, per torque axis, whether the delivered torque fell short of the
+demand in the positive or negative direction (PX4's unallocated torque), for the rate
+controller's anti-windup. Disarmed → all zeros; a non-finite demand → all zeros and
+``valid=False``.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from quadsitl.airframe import Airframe
+from quadsitl.airframe import Airframe, command_for_thrust_fraction
 from quadsitl.paramspec import param
 
 _isfinite = math.isfinite
@@ -45,6 +50,14 @@ class MixerParams:
     airmode: int = param("MC_AIRMODE", 0, 0, 1, "",
                          "0: never raise thrust to keep attitude authority; 1: roll/pitch airmode",
                          is_int=True)
+    thrust_model_factor: float = param("THR_MDL_FAC", 1.0, 0.0, 1.0, "",
+                                       "thrust model: T/T_max = f·c² + (1−f)·c for motor command "
+                                       "c (1: thrust quadratic in c, 0: linear)")
+
+    @classmethod
+    def for_airframe(cls, airframe: Airframe, **changes) -> "MixerParams":
+        """Defaults with THR_MDL_FAC = the airframe's ``rotor.thrust_model_factor``."""
+        return replace(cls(thrust_model_factor=airframe.rotor.thrust_model_factor), **changes)
 
 
 @dataclass(slots=True)
@@ -121,9 +134,19 @@ class Mixer:
         return self._t_max
 
     def thrust_to_command(self, rotor_thrust_n: float) -> float:
-        """Motor command in [0, 1] for a rotor thrust (N): sqrt(T / T_max), clipped."""
+        """Motor command in [0, 1] for a rotor thrust (N): the thrust model inverted at T / T_max
+        (sqrt(T / T_max) for THR_MDL_FAC = 1), clipped."""
         t = rotor_thrust_n / self._t_max
-        return 0.0 if not t > 0.0 else (1.0 if t >= 1.0 else math.sqrt(t))
+        if self._quadratic:
+            return 0.0 if not t > 0.0 else (1.0 if t >= 1.0 else math.sqrt(t))
+        return command_for_thrust_fraction(t, self._fac)
+
+    def _commands(self, act, inv: float) -> tuple:
+        """Commands of thrusts already clipped to [0, T_max], THR_MDL_FAC < 1."""
+        a, a2, f4 = self._fac_a, self._fac_a * self._fac_a, 4.0 * self._fac
+        return tuple(0.0 if not t > 0.0 else (1.0 if t >= 1.0 else
+                                              2.0 * t / (a + math.sqrt(a2 + f4 * t)))
+                     for t in (x * inv for x in act))
 
     def reset(self) -> None:
         z = (0.0,) * self._n
@@ -135,7 +158,12 @@ class Mixer:
         return self._status
 
     def adopt(self, st: MixerStatus) -> None:
-        """Take the result of an ``update`` computed elsewhere (inner_loop_kernel)."""
+        """Take the result of an ``update`` computed elsewhere (inner_loop_kernel).
+
+        The kernel's commands are sqrt(T / T_max), THR_MDL_FAC = 1; for another factor they are
+        recomputed here from its rotor thrusts, in ``st`` itself (the caller returns that object)."""
+        if not self._quadratic:
+            st.motor_cmd = self._commands(st.rotor_thrust_n, 1.0 / self._t_max)
         self._status = st
 
     # -- PX4 desaturation primitives -------------------------------------------------------------
@@ -204,7 +232,10 @@ class Mixer:
         act = self._desaturate(act, cy, th_y, hi)
         act = [0.0 if not a > 0.0 else (hi if a > hi else a) for a in act]
         inv = 1.0 / hi
-        cmd = tuple(math.sqrt(a * inv) for a in act)
+        if self._quadratic:
+            cmd = tuple(math.sqrt(a * inv) for a in act)
+        else:
+            cmd = self._commands(act, inv)
         b0, b1, b2, b3 = self._brows
         fa = sum(act)
         ta = (sum(b * a for b, a in zip(b1, act)), sum(b * a for b, a in zip(b2, act)),
@@ -223,3 +254,6 @@ class Mixer:
     @params.setter
     def params(self, p: MixerParams) -> None:
         self._p = p
+        self._fac = float(p.thrust_model_factor)
+        self._fac_a = 1.0 - self._fac
+        self._quadratic = self._fac == 1.0

@@ -249,3 +249,88 @@ def test_compiled_step_matches_the_interpreted_one_over_a_manoeuvre():
     np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.specific_force_frd, slow.specific_force_frd, atol=1e-9)
     assert fast.penetration_m == pytest.approx(slow.penetration_m, abs=1e-12)
+
+
+# -- thrust model (rotor.thrust_model_factor, PX4's THR_MDL_FAC) ----------------------------------
+
+def with_factor(af, f):
+    return dataclasses.replace(af, rotor=dataclasses.replace(af.rotor, thrust_model_factor=f))
+
+
+def rotor_steady_state(af, cmd):
+    """Rotor speeds after 1 s (33 τ) at ``cmd``, and the thrust they make, vehicle held aloft."""
+    s = Stepper(af, 0.004, 4)
+    s.x[:] = airborne_state([0.0] * 4)
+    s.u[IU_EFF] = 1.0
+    s.u[IU_CMD] = cmd
+    for _ in range(250):
+        s.x[:6] = airborne_state([0.0] * 4)[:6]   # hold position and velocity: rotors only
+        s.step()
+    w = s.x[IX_ROTOR].copy()
+    return w, af.rotor.thrust_coeff_nprs2 * w * w
+
+
+def test_quadratic_model_rotor_steady_state_at_half_command():
+    # f = 1: ω = 0.5·900 = 450 rad/s, T = 9.08e-6·450² = 1.838700 N = T_max/4
+    w, t = rotor_steady_state(AF, 0.5)
+    np.testing.assert_allclose(w, 450.0, rtol=1e-9)
+    np.testing.assert_allclose(t, 1.838700, rtol=1e-9)
+
+
+def test_linear_model_rotor_steady_state_at_half_command():
+    # f = 0: ω = 900·sqrt(0.5) = 636.3961 rad/s, T = 9.08e-6·900²·0.5 = 3.677400 N = T_max/2
+    w, t = rotor_steady_state(with_factor(AF, 0.0), 0.5)
+    np.testing.assert_allclose(w, 636.39610, rtol=1e-7)
+    np.testing.assert_allclose(t, 3.677400, rtol=1e-9)
+
+
+def test_intermediate_model_rotor_steady_state_at_half_command():
+    # f = 0.5: T/T_max = 0.5·0.25 + 0.5·0.5 = 0.375 → T = 2.758050 N, ω = 900·sqrt(0.375)
+    w, t = rotor_steady_state(with_factor(AF, 0.5), 0.5)
+    np.testing.assert_allclose(t, 2.758050, rtol=1e-9)
+    np.testing.assert_allclose(w, 900.0 * math.sqrt(0.375), rtol=1e-9)
+
+
+@pytest.mark.parametrize("f", [0.0, 0.5, 1.0])
+def test_thrust_model_holds_its_ends(f):
+    af = with_factor(AF, f)
+    for cmd, w_ss in ((0.0, 0.0), (1.0, W_MAX)):
+        x = airborne_state([w_ss] * 4)
+        u = np.zeros(N_INPUT)
+        u[IU_CMD], u[IU_EFF] = cmd, 1.0
+        xdot, _, _, _ = evaluate(af, x, u)
+        np.testing.assert_allclose(xdot[IX_ROTOR], 0.0, atol=1e-9)
+
+
+def test_default_factor_keeps_the_speed_linear_in_the_command_bit_for_bit():
+    """f = 1 builds the original expression: ω̇ = (c·ω_max − ω)/τ to the last bit."""
+    rng = np.random.default_rng(5)
+    fn = derivative_function(AF)
+    tau = AF.rotor.time_constant_s
+    for _ in range(50):
+        cmd = rng.uniform(0.0, 1.0, 4)
+        w = rng.uniform(0.0, W_MAX, 4)
+        x = airborne_state(w)
+        u = np.zeros(N_INPUT)
+        u[IU_CMD], u[IU_EFF] = cmd, 1.0
+        got = np.asarray(fn(x, u)[0]).ravel()[IX_ROTOR]
+        assert got.tolist() == ((cmd * W_MAX - w) / tau).tolist()
+
+
+def test_compiled_step_matches_the_interpreted_one_with_a_linear_thrust_model():
+    af = load_airframe("quad_x_linear")
+    fast, slow = Stepper(af, 0.004, 4), Stepper(af, 0.004, 4, compiled=False)
+    assert fast.compiled and not slow.compiled
+    rng = np.random.default_rng(4)
+    x0 = airborne_state([700.0] * 4)
+    for s in (fast, slow):
+        s.x[:] = x0
+    for _ in range(500):
+        u = np.zeros(N_INPUT)
+        u[IU_CMD] = rng.uniform(0.0, 1.0, 4)
+        u[IU_EFF] = 1.0
+        for s in (fast, slow):
+            s.u[:] = u
+            s.step()
+    np.testing.assert_allclose(fast.x, slow.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.specific_force_frd, slow.specific_force_frd, atol=1e-9)

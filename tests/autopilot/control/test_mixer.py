@@ -181,3 +181,103 @@ def test_all_rotors_again_after_the_failure_is_cleared(mixer):
     assert mixer.update(14.7, (0.01, -0.02, 0.005)).rotor_thrust_n[2] == 0.0
     mixer.set_failed_rotor(None)
     assert mixer.update(14.7, (0.01, -0.02, 0.005)).rotor_thrust_n == pytest.approx(healthy)
+
+
+# ---- thrust model: THR_MDL_FAC --------------------------------------------------------------------
+def test_thr_mdl_fac_is_declared_as_px4_with_default_one():
+    from quadsitl.paramspec import param_table
+    spec = param_table(MixerParams)["THR_MDL_FAC"]
+    assert (spec.default, spec.min, spec.max, spec.field_name) == (1.0, 0.0, 1.0,
+                                                                   "thrust_model_factor")
+    assert MixerParams().thrust_model_factor == 1.0
+
+
+def test_default_commands_are_bit_identical_to_sqrt_of_thrust_fraction(mixer):
+    rng = np.random.default_rng(11)
+    inv = 1.0 / T_MAX
+    for _ in range(300):
+        st = mixer.update(rng.uniform(-5.0, 40.0), tuple(rng.normal(0.0, 1.0, 3)))
+        assert st.motor_cmd == tuple(math.sqrt(a * inv) for a in st.rotor_thrust_n)
+        for a in st.rotor_thrust_n:
+            t = a / T_MAX
+            want = 0.0 if not t > 0.0 else (1.0 if t >= 1.0 else math.sqrt(t))
+            assert mixer.thrust_to_command(a) == want
+
+
+def test_linear_thrust_model_hover_command_is_the_thrust_fraction(airframe):
+    mixer = Mixer(airframe, MixerParams(thrust_model_factor=0.0))
+    st = mixer.update(HOVER_N, (0.0, 0.0, 0.0))
+    # 3.67749 N of 7.3548 N → 0.500013, linear in thrust
+    assert st.motor_cmd == pytest.approx([HOVER_N / 4 / T_MAX] * 4, rel=1e-15)
+    assert st.motor_cmd[0] == pytest.approx(0.500013, abs=1e-6)
+    assert mixer.thrust_to_command(0.5 * T_MAX) == pytest.approx(0.5, rel=1e-15)
+
+
+def test_intermediate_thrust_model_hand_worked(airframe):
+    # f = 0.5, T = 0.375·T_max: 0.5·c² + 0.5·c = 0.375 → c = 0.5
+    mixer = Mixer(airframe, MixerParams(thrust_model_factor=0.5))
+    assert mixer.thrust_to_command(0.375 * T_MAX) == pytest.approx(0.5, rel=1e-14)
+    st = mixer.update(4 * 0.375 * T_MAX, (0.0, 0.0, 0.0))
+    assert st.motor_cmd == pytest.approx([0.5] * 4, rel=1e-14)
+
+
+@pytest.mark.parametrize("f", [0.0, 0.1, 0.35, 0.5, 0.8, 0.999, 1.0])
+def test_thrust_model_inversion_round_trip(airframe, f):
+    """thrust → command (mixer) → thrust (the simulator's model: T_max·(f·c² + (1−f)·c))."""
+    mixer = Mixer(airframe, MixerParams(thrust_model_factor=f))
+    for t in np.linspace(0.0, T_MAX, 41):
+        c = mixer.thrust_to_command(t)
+        assert 0.0 <= c <= 1.0
+        assert T_MAX * (f * c * c + (1 - f) * c) == pytest.approx(t, rel=1e-12, abs=1e-15)
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        st = mixer.update(rng.uniform(0.0, 30.0), tuple(rng.normal(0.0, 0.3, 3)))
+        for c, a in zip(st.motor_cmd, st.rotor_thrust_n):
+            assert 0.0 <= c <= 1.0
+            assert T_MAX * (f * c * c + (1 - f) * c) == pytest.approx(a, rel=1e-12, abs=1e-15)
+            assert c == pytest.approx(mixer.thrust_to_command(a), rel=1e-15, abs=1e-300)
+
+
+def test_thrust_model_factor_can_change_in_flight(airframe):
+    mixer = Mixer(airframe)
+    q = mixer.update(HOVER_N, (0.0, 0.0, 0.0)).motor_cmd
+    mixer.params = MixerParams(thrust_model_factor=0.0)
+    lin = mixer.update(HOVER_N, (0.0, 0.0, 0.0)).motor_cmd
+    assert q[0] == pytest.approx(0.707116, abs=1e-6) and lin[0] == pytest.approx(0.500013, abs=1e-6)
+    mixer.params = MixerParams()
+    assert mixer.update(HOVER_N, (0.0, 0.0, 0.0)).motor_cmd == q
+
+
+def test_mixer_params_for_airframe_take_its_thrust_model():
+    from quadsitl.airframe import hover_command, load_airframe
+    assert MixerParams.for_airframe(load_airframe()) == MixerParams()
+    lin = load_airframe("quad_x_linear")
+    p = MixerParams.for_airframe(lin, airmode=1)
+    assert (p.thrust_model_factor, p.airmode) == (0.0, 1)
+    hover_n = lin.body.mass_kg * G
+    cmd = Mixer(lin, p).update(hover_n, (0.0, 0.0, 0.0)).motor_cmd
+    assert cmd == pytest.approx([hover_command(lin)] * 4, rel=1e-12)
+
+
+def test_compiled_inner_loop_commands_follow_the_thrust_model(airframe):
+    """The compiled kernel (inner_loop_kernel) computes sqrt(T/T_max); with THR_MDL_FAC ≠ 1 its
+    adopted commands are the thrust model's, as the Python path's, sample by sample."""
+    from autopilot.control import CascadeGains, CascadedPid, TrajectorySetpoint, VehicleState
+    from tests.compiler_gate import require_c_compiler
+    require_c_compiler()
+    gains = CascadeGains(mixer=MixerParams(thrust_model_factor=0.0))
+    python = CascadedPid(airframe, gains)
+    kernel = CascadedPid(airframe, gains, compiled=True)
+    assert kernel.compiled
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        state = VehicleState(tuple(rng.normal(0, 1, 3)), tuple(rng.normal(0, 1, 3)),
+                             (1.0, 0.0, 0.0, 0.0), tuple(rng.normal(0, 0.5, 3)))
+        sp = TrajectorySetpoint(pos_ned_m=tuple(rng.normal(0, 2, 3)), yaw_rad=0.0)
+        a = python.update(state, sp, 0.004)
+        b = kernel.update(state, sp, 0.004)
+        assert b.mixer is kernel.mixer.status()
+        assert b.motor_cmd == pytest.approx(a.motor_cmd, rel=1e-9, abs=1e-12)
+        for c, t in zip(b.motor_cmd, b.mixer.rotor_thrust_n):
+            assert c == pytest.approx(t / T_MAX, rel=1e-12, abs=1e-15)   # linear, not sqrt
+    assert kernel._kernel.runs > 250
