@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from autopilot.control.mixer import effectiveness_matrix
-from quadsitl.airframe import Airframe
+from quadsitl.airframe import GRAVITY_MPS2, Airframe
 
 NAN = float("nan")
 
@@ -37,10 +37,32 @@ class MotorMonitor:
         self._n = len(airframe.rotors)
         self.filter_s = filter_s
         self.settle_s = settle_s
+        self._weight_known = True      # the file's mass until the node says otherwise
         self.reset()
+
+    def set_weight_n(self, weight_n: float | None) -> None:
+        """Judge the collective on the weight the vehicle has shown in flight (learned hover
+        thrust × full thrust), not the airframe file's mass: a lighter or heavier frame than
+        the one configured is not a failing motor. None: not learned yet, nothing is judged
+        (the torques keep the file's inertia, so a frame far from it stands the monitor down:
+        ``stand_down``)."""
+        if weight_n is not None and math.isfinite(weight_n) and weight_n > 0.0:
+            self._m = weight_n / GRAVITY_MPS2
+            self._weight_known = True
+        else:
+            self._weight_known = False
+
+    def stand_down(self) -> None:
+        """The frame is not the configured one: no efficiency is judged until a reset."""
+        self._stood_down = True
+
+    @property
+    def stood_down(self) -> bool:
+        return self._stood_down
 
     def reset(self) -> None:
         n = self._n
+        self._stood_down = False
         self._speed_frac = [0.0] * n        # lagged rotor speed / max speed
         self._meas_n = [0.0] * n            # low-passed delivered thrust per rotor
         self._exp_n = [0.0] * n             # low-passed commanded thrust per rotor
@@ -83,7 +105,7 @@ class MotorMonitor:
     def efficiency(self) -> tuple:
         """Delivered over commanded thrust per rotor; NaN until airborne for ``settle_s`` or
         while a rotor is commanded too little thrust to judge (below 10 % of its maximum)."""
-        if self._air_s < self.settle_s:
+        if self._air_s < self.settle_s or not self._weight_known or self._stood_down:
             return (NAN,) * self._n
         floor = 0.1 * self._t_max
         return tuple(m / e if e > floor else NAN for m, e in zip(self._meas_n, self._exp_n))

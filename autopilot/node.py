@@ -42,12 +42,15 @@ from autopilot.control.cascade import (AttitudeOverride, CascadedPid, Trajectory
                                        VehicleState)
 from autopilot.control.composite import CompositeParams
 from autopilot.control.dmc import DmcParams
+from autopilot.control.hover_thrust_estimator import HoverThrustEstimatorParams
+from autopilot.control.oscillation_guard import OscillationGuardParams
 from autopilot.control.nmpc import NmpcParams
 from autopilot.control.registry import (CONTROLLER_NAMES, ControllerRegistry,
                                         ControllerSelectParams)
 from autopilot.estimator import BaroSample, Ekf, EkfParams, GpsSample
 from autopilot.failsafe import Action, Failsafe, FailsafeInputs, FailsafeParams
 from autopilot.geofence import Geofence, zones_from_items
+from autopilot.hover_learning import HoverLearning
 from autopilot.motor_monitor import MotorMonitor
 from autopilot.land_detector import LandDetector
 from autopilot.link_health import RxReport
@@ -56,10 +59,11 @@ from autopilot.navigator import Navigator
 from autopilot.param_file import ParamFile
 from autopilot.param_protocol import ParamProtocol
 from autopilot.vehicle_params import CommanderParams, LandDetectorParams, NavigationParams
-from quadsitl.airframe import GRAVITY_MPS2, load_airframe
+from quadsitl.airframe import load_airframe
 from quadsitl.earth import earth_field_ned_gauss
 from quadsitl.geodesy import LocalTangentPlane
 from autopilot.hal import KIND_BATTERY, KIND_GNSS, KIND_IMU, KIND_RESTART, KIND_TRUTH, Hal
+from autopilot.hal.clock import KIND_CLOCK_JUMP
 from autopilot.hal.link_watch import SensorLinkWatch
 from autopilot.hal.mavlink_hil import MavlinkHil
 from quadsitl.mavlink_udp import MavlinkUdp
@@ -105,6 +109,11 @@ class ApConfig:
     log_queue: int = LOG_QUEUE_ITEMS          # the recorder's queue bound (items)
 
 
+# Learned hover thrust this far (relative) from MPC_THR_HOVER: not the configured airframe,
+# and the models built on its file (motor monitor, model-based controllers) stand down.
+FRAME_MISMATCH = 0.2
+
+
 class AutopilotNode:
     def __init__(self, cfg: ApConfig, hal: Hal | None = None):
         """``hal``: the sensor/actuator backend (autopilot.hal); default the MAVLink-HIL one
@@ -124,6 +133,7 @@ class AutopilotNode:
             "ctrl": ControllerSelectParams, "composite": CompositeParams, "dmc": DmcParams,
             "nmpc": NmpcParams, "offboard": OffboardParams, "manual": ManualControlParams,
             "failsafe": FailsafeParams, "signing": SigningParams, "tlm": TelemetryParams,
+            "hte": HoverThrustEstimatorParams, "osc": OscillationGuardParams,
         })
         # Controllers may derive defaults from the airframe (hover thrust): start from theirs.
         self.store.pos = c.position.params
@@ -142,6 +152,9 @@ class AutopilotNode:
         self.navigator = Navigator(self.store.nav)
         self.failsafe = Failsafe(self.store.failsafe)
         self.motor_monitor = MotorMonitor(self.af)
+        self.hover = HoverLearning(self.store.hte, self.store.pos.thr_hover)
+        self._learned_weight_n: float | None = None
+        self._gains_reported = False
         self.geofence = Geofence()
         self.terminated = False          # DO_FLIGHTTERMINATION or a Terminate failsafe
         self._terminate_requested = False
@@ -152,8 +165,11 @@ class AutopilotNode:
                                  self.store.att)
         self._apply_params()
 
+        # Boot-relative: the simulator's time may start anywhere (the Unix epoch, say);
+        # time_boot_ms in everything the vehicle says starts at 0 on its first sample.
         self.hal = hal if hal is not None else MavlinkHil.open(
-            cfg.sim or f"udpin:127.0.0.1:{4560 + cfg.instance}", self.sysid, MAV_COMP_ID_AUTOPILOT1)
+            cfg.sim or f"udpin:127.0.0.1:{4560 + cfg.instance}", self.sysid, MAV_COMP_ID_AUTOPILOT1,
+            boot_relative=True)
         self.sim = self.hal.link     # the HIL link also carries a heartbeat; None elsewhere
         self.gcs = MavlinkUdp("udpin", cfg.gcs_bind, 18570 + cfg.instance, self.sysid,
                               MAV_COMP_ID_AUTOPILOT1, default_peer=cfg.gcs_remote,
@@ -258,8 +274,12 @@ class AutopilotNode:
         if hasattr(self, "streams"):
             self.streams[1].wall_cap = s.tlm.api_wall_cap
         self.cascade.position.params = s.pos
+        if hasattr(self, "hover"):
+            self.hover.set_params(s.hte, s.pos.thr_hover)
+            self.cascade.position.set_hover_thrust(self.hover.hover_thrust())
         self.cascade.attitude.params = s.att
         self.cascade.rate.params = s.rate
+        self.cascade.guard.params = s.osc
         self.cascade.mixer.params = s.mixer
         self.cascade.params = s.cascade
         self.controllers.set_params(s.composite, s.dmc, s.nmpc)
@@ -470,7 +490,7 @@ class AutopilotNode:
         landed = self._landed
         ctrl = self.controllers
         override = self.cascade.override
-        if ctrl.selected == "pid" or (override is not None and not ctrl.flies(override)):
+        if ctrl.pid_flies or (override is not None and not ctrl.flies(override)):
             # Offboard attitude targets the selected controller cannot fly go to the
             # cascade's attitude stage.
             st = self.cascade.update_attitude(state, dt_s, landed=landed, armed=armed)
@@ -506,7 +526,7 @@ class AutopilotNode:
         self._outer_loop(state, outer_dt_s)
         for text in self.controllers.take_events():
             self.statustext(text, mavlink2.MAV_SEVERITY_WARNING)
-        if self.controllers.selected == "pid" and self.cascade.override is None:
+        if self.controllers.pid_flies and self.cascade.override is None:
             # (the other controllers run their position loop inline; an offboard attitude
             # target replaces it)
             self.cascade.update_position(state, self._setpoint, outer_dt_s,
@@ -522,10 +542,23 @@ class AutopilotNode:
         self._outer_ran = False       # not yet since the reset: run at the next sample
 
     def _outer_loop(self, state: VehicleState, dt_s: float) -> None:
-        hover_n = self.af.body.mass_kg * GRAVITY_MPS2
+        armed = self.commander.armed
+        position = self.cascade.position
+        thrust_frac = self._thrust_n / position.max_thrust_n
+        imu = self._last_imu
+        if imu is not None:
+            self.hover.update(dt_s, armed, not self._landed, thrust_frac, state.q_wxyz,
+                              imu.accel_frd_mps2, state.vel_ned_mps)
+        # The frame's own hover thrust, never the airframe file's mass: the position loop's
+        # feed-forward, the land detector and the motor monitor all fly on it.
+        position.set_hover_thrust(self.hover.hover_thrust())
+        hover = position.hover_thrust
+        self._judge_frame(armed, position.max_thrust_n)
+        vz_sp = self._setpoint.vel_ned_mps[2]
+        descending = math.isfinite(vz_sp) and vz_sp >= 1.1 * self.store.land.z_vel_max_mps
         self._landed = landed = self.land_detector.update(
-            self.commander.armed, self._thrust_n, hover_n, state.vel_ned_mps,
-            state.rates_frd_radps, dt_s)
+            armed, thrust_frac, hover, state.vel_ned_mps, state.rates_frd_radps, dt_s,
+            descending=descending, thr_min_frac=self.store.pos.thr_min)
         mode_before = self.commander.mode
         self.commander.update(landed, self.navigator.takeoff_reached(state), dt_s)
         self._mission_progress()
@@ -558,6 +591,38 @@ class AutopilotNode:
         self._climbing = mode == FlightMode.TAKEOFF or (
             mode == FlightMode.MISSION and self.navigator.mission is not None
             and self.navigator.mission.taking_off)
+
+    def _judge_frame(self, armed: bool, max_thrust_n: float) -> None:
+        """The motor monitor judges the collective on the weight learned in this flight (the
+        last valid hover thrust estimate; none yet: nothing judged). Its torques rest on the
+        configured airframe's inertia and geometry: on a frame whose hover thrust is more than
+        FRAME_MISMATCH from MPC_THR_HOVER it stands down, saying why, rather than call a
+        healthy motor failed."""
+        if not armed:
+            self._learned_weight_n = None
+        st = self.hover.status()
+        if armed and st.valid:
+            self._learned_weight_n = st.hover_thrust * max_thrust_n
+            configured = self.store.pos.thr_hover
+            mm = self.motor_monitor
+            if abs(st.hover_thrust / configured - 1.0) > FRAME_MISMATCH:
+                # ≤ 50 characters: one STATUSTEXT each
+                if not mm.stood_down:
+                    mm.stand_down()
+                    self.statustext(f"Motor monitor off: frame differs, hover "
+                                    f"{st.hover_thrust:.2f}", mavlink2.MAV_SEVERITY_WARNING)
+                text = self.controllers.stand_down(f"hover {st.hover_thrust:.2f} not "
+                                                   f"{configured:.2f}")
+                if text:
+                    self.statustext(text, mavlink2.MAV_SEVERITY_WARNING)
+        self.motor_monitor.set_weight_n(self._learned_weight_n)
+        scales = self.cascade.guard.scales
+        if not armed:
+            self._gains_reported = False
+        elif not self._gains_reported and min(scales) < 0.5:
+            self._gains_reported = True
+            self.statustext("Rate gains cut to {:.2f}/{:.2f}/{:.2f}: oscillation".format(*scales),
+                            mavlink2.MAV_SEVERITY_WARNING)
 
     def _attitude_override(self, target) -> None:
         """SET_ATTITUDE_TARGET in OFFBOARD: the attitude stage flies it (thrust as a fraction
@@ -849,10 +914,16 @@ class AutopilotNode:
         if report is not None and self.time_us >= self._next_controller_report_us:
             self._next_controller_report_us = (self.time_us
                                                + telemetry.CONTROLLER_REPORT_INTERVAL_US)
-            for name, value in telemetry.controller_values(report):
+            hte = self.hover.status()
+            for name, value in (telemetry.controller_values(report)
+                                + telemetry.hover_thrust_values(hte)):
                 msg = telemetry.named_value_float(self.time_us // 1000, name, value)
                 for link in (self.gcs, self.api):
                     link.queue(msg)
+            if self.commander.armed:
+                self.logs.recorder.event(self.time_us, "hover_thrust", "estimate",
+                                         hover_thrust=hte.hover_thrust, variance=hte.variance,
+                                         valid=hte.valid)
         snap = None
         for stream in self.streams:
             if stream.any_due(self.time_us):
@@ -1199,6 +1270,8 @@ class AutopilotNode:
                 self._on_battery(r)
             elif kind == KIND_RESTART:
                 self._sensors_restarted(r)
+            elif kind == KIND_CLOCK_JUMP:
+                self._sensor_clock_jumped(r)
 
     # ---- the sensor source's life (link timers: wall time) ---------------------------------
     def _watch_sensors(self, now: float) -> None:
@@ -1233,6 +1306,15 @@ class AutopilotNode:
               "simulator; flight stack restarted, parameters kept", file=sys.stderr, flush=True)
         self._restart_flight_stack()
         self.statustext("New simulator: flight stack restarted", mavlink2.MAV_SEVERITY_NOTICE)
+
+    def _sensor_clock_jumped(self, r) -> None:
+        """The source's clock leapt forward (re-anchored by the HAL: ours continues); the
+        flight goes on, but whoever watches should know its timestamps broke."""
+        print(f"autopilot: sensor clock jumped {r.jump_us * 1e-6:.3f} s forward: re-anchored, "
+              f"autopilot clock continues at t={r.time_us * 1e-6:.3f} s", file=sys.stderr,
+              flush=True)
+        self.statustext(f"Sensor clock jumped {r.jump_us * 1e-6:.0f} s: re-anchored",
+                        mavlink2.MAV_SEVERITY_WARNING)
 
     def _receive_sensors(self, max_reads: int = 1_000_000) -> bool:
         """Read the hardware and run on what came; True if anything did."""

@@ -4,6 +4,7 @@ Builders take the node's snapshot (SI units, NED/FRD) and return pymavlink messa
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -74,6 +75,37 @@ class Snapshot:
         return self.time_us // 1000
 
 
+class Unbuilt:
+    """A message its builder could not make from the snapshot (a NaN or infinite state where
+    MAVLink wants an integer): packing it raises what building it raised, so the links' one
+    guard (quadsitl.mavlink_udp's ``queue``) skips, counts and reports it like any value that
+    does not fit its field, and no caller has to check."""
+    __slots__ = ("name", "error")
+
+    def __init__(self, name: str, error: Exception):
+        self.name, self.error = name, error
+
+    def get_type(self) -> str:
+        return self.name
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        raise self.error
+
+
+def _guarded(build):
+    """A snapshot builder that returns an Unbuilt message instead of raising."""
+    name = build.__name__.upper()   # the builders are named after their messages
+
+    @functools.wraps(build)
+    def guarded(s: Snapshot):
+        try:
+            return build(s)
+        except (ValueError, OverflowError, TypeError) as exc:
+            return Unbuilt(name, exc)
+    return guarded
+
+
+@_guarded
 def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
     base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if s.armed:
@@ -86,18 +118,21 @@ def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
         s.system_status, 3)
 
 
+@_guarded
 def attitude(s: Snapshot) -> mavlink2.MAVLink_attitude_message:
     r = s.rates_frd_radps
     return mavlink2.MAVLink_attitude_message(s.time_boot_ms, s.roll_rad, s.pitch_rad, s.yaw_rad,
                                              r[0], r[1], r[2])
 
 
+@_guarded
 def local_position_ned(s: Snapshot) -> mavlink2.MAVLink_local_position_ned_message:
     p, v = s.pos_ned_m, s.vel_ned_mps
     return mavlink2.MAVLink_local_position_ned_message(s.time_boot_ms, p[0], p[1], p[2],
                                                        v[0], v[1], v[2])
 
 
+@_guarded
 def global_position_int(s: Snapshot) -> mavlink2.MAVLink_global_position_int_message:
     v = s.vel_ned_mps
     rel_alt = s.alt_amsl_m - (s.home[2] if s.home else s.alt_amsl_m)
@@ -108,6 +143,7 @@ def global_position_int(s: Snapshot) -> mavlink2.MAVLink_global_position_int_mes
         _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg)
 
 
+@_guarded
 def sys_status(s: Snapshot) -> mavlink2.MAVLink_sys_status_message:
     present = s.sensors_present | CONTROL_BITS | SENSOR_AHRS | SENSOR_BATTERY | PREARM_CHECK
     enabled = present
@@ -119,6 +155,7 @@ def sys_status(s: Snapshot) -> mavlink2.MAVLink_sys_status_message:
         s.battery_pct, s.drop_rate_comm, s.errors_comm, 0, 0, 0, 0)
 
 
+@_guarded
 def extended_sys_state(s: Snapshot) -> mavlink2.MAVLink_extended_sys_state_message:
     if not s.armed or s.landed:
         landed_state = mavlink2.MAV_LANDED_STATE_ON_GROUND
@@ -132,6 +169,7 @@ def extended_sys_state(s: Snapshot) -> mavlink2.MAVLink_extended_sys_state_messa
                                                        landed_state)
 
 
+@_guarded
 def home_position(s: Snapshot) -> mavlink2.MAVLink_home_position_message | None:
     if s.home is None:
         return None
@@ -141,6 +179,7 @@ def home_position(s: Snapshot) -> mavlink2.MAVLink_home_position_message | None:
         [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, s.time_us)
 
 
+@_guarded
 def attitude_quaternion(s: Snapshot) -> mavlink2.MAVLink_attitude_quaternion_message:
     r = s.rates_frd_radps
     q = [float(v) for v in s.q_wxyz]
@@ -148,6 +187,7 @@ def attitude_quaternion(s: Snapshot) -> mavlink2.MAVLink_attitude_quaternion_mes
                                                         r[0], r[1], r[2], [0.0, 0.0, 0.0, 0.0])
 
 
+@_guarded
 def gps_raw_int(s: Snapshot) -> mavlink2.MAVLink_gps_raw_int_message | None:
     if s.gps is None:
         return mavlink2.MAVLink_gps_raw_int_message(s.time_us, 0, 0, 0, 0, 65535, 65535, 65535,
@@ -157,6 +197,7 @@ def gps_raw_int(s: Snapshot) -> mavlink2.MAVLink_gps_raw_int_message | None:
                                                 cog, sats)
 
 
+@_guarded
 def vfr_hud(s: Snapshot) -> mavlink2.MAVLink_vfr_hud_message:
     v = s.vel_ned_mps
     ground = math.hypot(v[0], v[1])
@@ -165,6 +206,7 @@ def vfr_hud(s: Snapshot) -> mavlink2.MAVLink_vfr_hud_message:
                                             int(round(100 * s.thrust_sp_frac)), s.alt_amsl_m, -v[2])
 
 
+@_guarded
 def altitude(s: Snapshot) -> mavlink2.MAVLink_altitude_message:
     home_alt = s.home[2] if s.home else s.alt_amsl_m
     local = -s.pos_ned_m[2]
@@ -172,6 +214,7 @@ def altitude(s: Snapshot) -> mavlink2.MAVLink_altitude_message:
                                              s.alt_amsl_m - home_alt, float("nan"), float("nan"))
 
 
+@_guarded
 def battery_status(s: Snapshot) -> mavlink2.MAVLink_battery_status_message:
     cells = 4
     cell_mv = _u16(s.battery_v / cells * 1000) if s.battery_v > 0 else 65535
@@ -180,12 +223,14 @@ def battery_status(s: Snapshot) -> mavlink2.MAVLink_battery_status_message:
         [cell_mv] * cells + [65535] * 6, _i16(s.battery_a * 100), -1, -1, s.battery_pct)
 
 
+@_guarded
 def estimator_status(s: Snapshot) -> mavlink2.MAVLink_estimator_status_message:
     vel, pos_h, pos_v, mag, hagl = s.ekf_ratios
     return mavlink2.MAVLink_estimator_status_message(
         s.time_us, s.ekf_flags, vel, pos_h, pos_v, mag, hagl, 0.0, s.pos_std_h_m, s.pos_std_v_m)
 
 
+@_guarded
 def position_target_local_ned(s: Snapshot) -> mavlink2.MAVLink_position_target_local_ned_message:
     p, v, a = s.pos_sp_ned_m, s.vel_sp_ned_mps, s.acc_sp_ned_mps2
     return mavlink2.MAVLink_position_target_local_ned_message(
@@ -193,12 +238,14 @@ def position_target_local_ned(s: Snapshot) -> mavlink2.MAVLink_position_target_l
         a[0], a[1], a[2], s.yaw_sp_rad, float("nan"))
 
 
+@_guarded
 def attitude_target(s: Snapshot) -> mavlink2.MAVLink_attitude_target_message:
     r = s.rates_sp_frd_radps
     return mavlink2.MAVLink_attitude_target_message(
         s.time_boot_ms, 0, [float(c) for c in s.q_sp_wxyz], r[0], r[1], r[2], s.thrust_sp_frac)
 
 
+@_guarded
 def servo_output_raw(s: Snapshot) -> mavlink2.MAVLink_servo_output_raw_message:
     # PX4 reports PWM microseconds: 1000 µs disarmed/zero … 2000 µs full.
     pwm = [int(round(1000 + 1000 * c)) if s.armed else 1000 for c in s.motor_cmd]
@@ -206,6 +253,7 @@ def servo_output_raw(s: Snapshot) -> mavlink2.MAVLink_servo_output_raw_message:
                                                      *([0] * 4))
 
 
+@_guarded
 def highres_imu(s: Snapshot) -> mavlink2.MAVLink_highres_imu_message | None:
     if s.imu is None:
         return None
@@ -233,6 +281,14 @@ def controller_values(report) -> list[tuple[str, float]]:
     if math.isfinite(report.solve_time_s):
         out.append(("NMPC_MS", report.solve_time_s * 1e3))
     return out
+
+
+def hover_thrust_values(status) -> list[tuple[str, float]]:
+    """NAMED_VALUE_FLOAT pairs of the hover thrust estimator (PX4 logs its
+    hover_thrust_estimate topic): the estimate (normalised), its standard deviation and
+    whether the position loop flies on it (1) or on MPC_THR_HOVER (0)."""
+    return [("HTE_HOVER", status.hover_thrust), ("HTE_STD", status.std),
+            ("HTE_VALID", 1.0 if status.valid else 0.0)]
 
 
 def named_value_float(time_boot_ms: int, name: str, value: float

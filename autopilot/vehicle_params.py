@@ -70,5 +70,8 @@ class LandDetectorParams:
                                  "body rate below which the vehicle may be landed")
     low_thrust_frac: float = param("QS_LND_THR_FRAC", 0.75, 0.1, 0.95, "",
                                    "thrust below this × hover thrust counts as resting on the ground")
+    low_thrust_level: float = param("LNDMC_LOW_T_THR", 0.3, 0.0, 0.9, "norm",
+                                    "without a descent commanded, thrust below MPC_THR_MIN + this × "
+                                    "(hover − MPC_THR_MIN) counts as ground contact")
     trigger_s: float = param("LNDMC_TRIG_TIME", 0.7, 0.1, 5.0, "s",
                              "how long the landed conditions must hold")

@@ -18,6 +18,7 @@ class Figure:
     inputs: int = 0
     crashes: int = 0
     failures: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)   # what the target saw (its ``after``)
 
 
 def _round(target: Target, examples: int, round_seed: int, fig: Figure) -> None:
@@ -51,12 +52,20 @@ def run(targets: list[Target], examples: int = 100, seconds: float | None = None
             n += 1
             if end is None or time.monotonic() >= end:
                 break
+        try:   # the target's promise after all its inputs (a process still answering, say)
+            fig.notes.extend(target.after())
+        except Exception:  # noqa: BLE001 — a broken promise is a crash too
+            fig.crashes += 1
+            fig.failures.append(traceback.format_exc())
         figures.append(fig)
     return figures
 
 
 def report(figures: list[Figure]) -> str:
-    lines = [f"fuzz {f.target:<14} inputs {f.inputs:>7}  crashes {f.crashes}" for f in figures]
+    lines = []
+    for f in figures:
+        lines.append(f"fuzz {f.target:<14} inputs {f.inputs:>7}  crashes {f.crashes}")
+        lines += [f"     {f.target:<14} {note}" for note in f.notes]
     lines.append(f"fuzz total: {sum(f.inputs for f in figures)} inputs tried, "
                  f"crashes = {sum(f.crashes for f in figures)}")
     for f in figures:

@@ -7,7 +7,11 @@ import json
 import math
 import os
 import random
+import select
+import subprocess
+import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -17,6 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
 from fuzz import strategies as fs
+from quadsitl.lifetime import child_env
 from quadsitl.lockstep import step_pair
 from quadsitl.mavlink_udp import MavlinkUdp
 from quadsitl.ports import claim_instance, release_instance
@@ -31,6 +36,7 @@ class Target:
     strategy: Callable[[], st.SearchStrategy]
     check: Callable[[object], None]
     close: Callable[[], None] = lambda: None
+    after: Callable[[], list[str]] = lambda: []   # checked after the inputs; notes for the report
 
 
 # ---- MAVLink datagrams into the link decoder ------------------------------------------------
@@ -162,6 +168,137 @@ class VehicleTarget:
         release_instance(self.sim.cfg.instance)
 
 
+# ---- a simulator's HIL stream into a real autopilot process ---------------------------------
+HIL_COMPONENT_ID = 51          # the simulator's (simulator/node.py)
+START_TIMEOUT_S = 120.0        # wall: the autopilot process imports, compiles, binds
+ANSWER_TIMEOUT_S = 30.0        # wall, per HIL_SENSOR: generous for a loaded host
+HEARTBEAT_TIMEOUT_S = 30.0
+
+
+class HilLinkTarget:
+    """``python -m autopilot`` in a process of its own, this one in the simulator's place on
+    its HIL link (UDP 4560+i, as the simulator speaks): each example is a few ticks of
+    HIL_GPS, HIL_STATE_QUATERNION, BATTERY_STATUS and HIL_SENSOR with extreme but well-formed
+    values (fuzz.strategies.hil_ticks: time_usec anywhere in the u64 and backwards, NaN and
+    infinite readings, the fix coming and going, GPS jumps). A crash: the process died, or a
+    HIL_SENSOR went unanswered (the lockstep answer, HIL_ACTUATOR_CONTROLS echoing its
+    time_usec, is the proof the loop survived it); after all of them, it must still answer a
+    ground station's HEARTBEAT."""
+
+    def __init__(self):
+        self.instance = i = _free_instance()
+        # Output to a file: a pipe nobody reads while the run lasts would fill and block it.
+        self._out = tempfile.NamedTemporaryFile(prefix="fuzz-hil-ap-", suffix=".txt")
+        self._storage = tempfile.TemporaryDirectory(prefix="fuzz-hil-")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "autopilot", "--instance", str(i), "--quiet",
+             "--storage-dir", self._storage.name],
+            cwd=REPO, stdout=self._out, stderr=subprocess.STDOUT, env=child_env())
+        self.hil = MavlinkUdp("udpout", "127.0.0.1", 4560 + i, 1 + i, HIL_COMPONENT_ID)
+        self.gcs = MavlinkUdp("udpout", "127.0.0.1", 18570 + i, 255, 190, dialect=mavlink_dev)
+        self._packer = mavlink2.MAVLink(None, srcSystem=1 + i, srcComponent=HIL_COMPONENT_ID)
+        self.strategy = fs.hil_ticks(mavlink2)
+        self.time_us = fs.EPOCH_US
+        self.datagrams = self.answered = 0
+        first = mavlink2.MAVLink_hil_sensor_message(self.time_us, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0,
+                                                    0.21, 0.015, 0.43, 954.6, 0.0, 488.0, 20.0,
+                                                    0x1FFF, 0)
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not self._answer_to(first, min(2.0, deadline - time.monotonic())):
+            self._alive()
+            if time.monotonic() > deadline:
+                raise RuntimeError("the autopilot never answered a HIL_SENSOR")
+
+    def _alive(self) -> None:
+        if self.proc.poll() is not None:
+            raise AssertionError(f"the autopilot exited with {self.proc.returncode}:\n"
+                                 f"{self.output()[-3000:]}")
+
+    def output(self) -> str:
+        with open(self._out.name, encoding="utf-8", errors="replace") as f:
+            return f.read()
+
+    def _send(self, msgs) -> None:
+        self.hil.sock.sendto(b"".join(m.pack(self._packer) for m in msgs), self.hil.peer)
+        self.datagrams += 1
+
+    def _answer_to(self, sensor, timeout_s: float) -> bool:
+        """Send ``sensor`` (with what else the tick has) and wait for its answer."""
+        self._send([sensor])
+        return self._await(sensor.time_usec, timeout_s)
+
+    def _await(self, time_us: int, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for m in self.hil.receive():
+                if m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == time_us:
+                    self.answered += 1
+                    return True
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            select.select([self.hil.sock], [], [], min(left, 0.5))
+
+    def _resolve(self, step) -> int:
+        kind, value = step
+        t = value if kind == "at" else self.time_us + value
+        self.time_us = max(0, min(fs.U64_MAX, t))
+        return self.time_us
+
+    def check(self, ticks) -> None:
+        for step, msgs in ticks:
+            t = self._resolve(step)
+            for m in msgs:
+                if hasattr(m, "time_usec"):
+                    m.time_usec = t
+            self._send(msgs)
+            if msgs and msgs[-1].get_type() == "HIL_SENSOR":
+                if not self._await(t, ANSWER_TIMEOUT_S):
+                    self._alive()
+                    raise AssertionError(f"HIL_SENSOR at time_usec {t} unanswered for "
+                                         f"{ANSWER_TIMEOUT_S:.0f} s (ticks {ticks})")
+        self._alive()
+
+    def after(self) -> list[str]:
+        """Still a vehicle: alive, and answering a ground station (its wall-time heartbeat:
+        no sensor data is coming now)."""
+        self._alive()
+        beat = mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_GCS,
+                                                  mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+        deadline = time.monotonic() + HEARTBEAT_TIMEOUT_S
+        heard = False
+        while not heard and time.monotonic() < deadline:
+            self.gcs.send(beat)
+            select.select([self.gcs.sock], [], [], 0.5)
+            heard = any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 + self.instance
+                        for m in self.gcs.receive())
+        self._alive()
+        if not heard:
+            raise AssertionError("the autopilot does not answer a ground station's heartbeat")
+        out = self.output()
+        if "Traceback" in out:
+            raise AssertionError(f"the autopilot printed a traceback:\n{out[-3000:]}")
+        said = {k: out.count(k) for k in ("a new simulator", "jumped", "out of range")}
+        return [f"datagrams sent {self.datagrams}, HIL_SENSOR answers {self.answered}; "
+                f"autopilot said: restarts {said['a new simulator']}, clock jumps "
+                f"{said['jumped']}, out-of-range kinds {said['out of range']}; "
+                "heartbeat answered"]
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.hil.close()
+        self.gcs.close()
+        self._out.close()
+        self._storage.cleanup()
+        release_instance(self.instance)
+
+
 # ---- files -----------------------------------------------------------------------------------
 def _mission_target() -> Target:
     from gcs_scripts.mission_file import parse_mission_text
@@ -276,6 +413,9 @@ def build(names: list[str] | None = None) -> list[Target]:
     if want("vehicle"):
         v = VehicleTarget()
         out.append(Target("vehicle", lambda: v.strategy, v.check, v.close))
+    if want("hil_link"):
+        h = HilLinkTarget()
+        out.append(Target("hil_link", lambda: h.strategy, h.check, h.close, h.after))
     for make in (_mission_target, _mission_store_target, _param_files_target, _airframe_target):
         t = make()
         if want(t.name):
@@ -285,4 +425,5 @@ def build(names: list[str] | None = None) -> list[Target]:
     return out
 
 
-NAMES = ("datagram", "vehicle", "mission_file", "mission_store", "param_files", "airframe")
+NAMES = ("datagram", "vehicle", "hil_link", "mission_file", "mission_store", "param_files",
+         "airframe")

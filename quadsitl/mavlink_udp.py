@@ -1,8 +1,18 @@
-"""UDP MAVLink endpoints: datagrams in, decoded messages out, bad data counted, never fatal."""
+"""UDP MAVLink endpoints: datagrams in, decoded messages out, bad data counted, never fatal.
+
+Out, too: a message with a value its field cannot hold (a time past uint32 in time_boot_ms, a
+NaN where an integer goes, a float beyond float32) is clamped to the field's range, or skipped
+if it cannot be packed at all, counted (``clamped_out``, ``dropped_out``) and said once per
+message type on stderr and in a STATUSTEXT on the link: telemetry never takes down the
+program that sends it (``MavlinkUdp.queue`` / ``queue_fast``, the one place all packing goes).
+"""
 from __future__ import annotations
 
+import math
 import select
 import socket
+import struct
+import sys
 import time
 from dataclasses import dataclass
 
@@ -36,12 +46,79 @@ class LinkCounters:
     replay: int = 0
     ignored_messages: int = 0  # well-formed messages the receiver has no use for
     datagrams_out: int = 0
+    clamped_out: int = 0       # outgoing messages with a value clamped to fit its field
+    dropped_out: int = 0       # outgoing messages that could not be packed at all: skipped
 
     REJECTIONS = ("bad_crc", "truncated", "oversized", "unknown_id", "bad_values",
                   "wrong_target", "unsigned", "bad_signature", "replay")
 
     def rejected(self) -> int:
         return sum(getattr(self, name) for name in self.REJECTIONS)
+
+
+# What packing raises on a value its field cannot hold (struct.error: an integer out of range
+# or not an integer; OverflowError: a float beyond float32, int(inf); ValueError: int(nan)).
+PACK_ERRORS = (struct.error, OverflowError, ValueError, TypeError)
+_INT_RANGES = {"uint8_t": (0, 2**8 - 1), "int8_t": (-2**7, 2**7 - 1),
+               "uint16_t": (0, 2**16 - 1), "int16_t": (-2**15, 2**15 - 1),
+               "uint32_t": (0, 2**32 - 1), "int32_t": (-2**31, 2**31 - 1),
+               "uint64_t": (0, 2**64 - 1), "int64_t": (-2**63, 2**63 - 1)}
+FLOAT32_MAX = 3.4028234663852886e38
+
+
+def _fit(value, ftype: str):
+    """``value`` made to fit a field of MAVLink type ``ftype`` (arrays element-wise): integers
+    clamped to the range (NaN → 0, ±inf → the ends, fractions rounded), floats to ±FLOAT32_MAX
+    (inf and NaN are valid floats and stay)."""
+    if isinstance(value, (list, tuple)):
+        return [_fit(v, ftype) for v in value]
+    if ftype in ("float", "double"):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return math.nan
+        if ftype == "float" and math.isfinite(v) and abs(v) > FLOAT32_MAX:
+            return math.copysign(FLOAT32_MAX, v)
+        return v
+    limits = _INT_RANGES.get(ftype)
+    if limits is None:
+        return value                   # char: pymavlink encodes and truncates it
+    lo, hi = limits
+    if not isinstance(value, int):
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return 0
+        if math.isnan(v):
+            return 0
+        if math.isinf(v):
+            return hi if v > 0 else lo
+        value = int(round(v))
+    return min(hi, max(lo, value))
+
+
+def fitted_values(msg) -> tuple[list, list[str]]:
+    """(the field values of pymavlink message ``msg`` in its constructor's order, fitted to
+    their fields; the names of the fields that changed)."""
+    cls = type(msg)
+    out, changed = [], []
+    for name, ftype in zip(cls.fieldnames, cls.fieldtypes):
+        # text fields: the bytes given (the attribute is their decoded str)
+        v = getattr(msg, f"_{name}_raw", None) if ftype == "char" else None
+        v = getattr(msg, name) if v is None else v
+        f = _fit(v, ftype)
+        if not _same(f, v, ftype in _INT_RANGES):
+            changed.append(name)
+        out.append(f)
+    return out, changed
+
+
+def _same(a, b, integer: bool) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y, integer) for x, y in zip(a, b))
+    if integer and not isinstance(b, int):
+        return False      # 3.0 for 3 is what made an integer field fail
+    return a == b or (a != a and b != b)    # (NaN stays NaN)
 
 
 def parse_endpoint(text: str) -> tuple[str, str, int]:
@@ -96,6 +173,7 @@ class MavlinkUdp:
         self.counters = LinkCounters()
         self._pending = bytearray()
         self._pending_since = 0.0
+        self._said_out_of_range: set[str] = set()   # message types already reported
         # tap(direction, datagram) sees every datagram in ("in") and out ("out", once however
         # many peers get it): the flight recorder's hook.
         self.tap = None
@@ -127,28 +205,85 @@ class MavlinkUdp:
         self.flush()
 
     def queue(self, msg) -> None:
-        """Pack a message into the pending datagram (MAVLink allows several per datagram)."""
+        """Pack a message into the pending datagram (MAVLink allows several per datagram).
+        ``None`` (a builder with nothing to say) is nothing; a value that does not fit its
+        field is clamped or the message skipped, never raised (the module docstring)."""
+        if msg is None:
+            return
+        mav = self.mav
+        try:
+            frame = self._frame(msg, mav)
+        except PACK_ERRORS as exc:
+            self._queue_fitted(msg, exc)
+            return
         if not self._pending:
             self._pending_since = time.monotonic()
-        mav = self.mav
-        codec = codec_for(type(msg))
-        if codec is None:
-            self._pending += msg.pack(mav)
-        else:    # the struct-level codec: the same bytes as pymavlink's pack in half the time
-            self._pending += codec.frame_of(msg, mav.seq, mav.srcSystem, mav.srcComponent,
-                                            signing=mav.signing)
+        self._pending += frame
         # pymavlink's send() advances the sequence, pack() does not: without this every
         # message would carry the same number and a ground station count them all as lost
         mav.seq = (mav.seq + 1) % 256
+
+    @staticmethod
+    def _frame(msg, mav) -> bytes:
+        codec = codec_for(type(msg))
+        if codec is None:
+            return msg.pack(mav)
+        # the struct-level codec: the same bytes as pymavlink's pack in half the time
+        return codec.frame_of(msg, mav.seq, mav.srcSystem, mav.srcComponent, signing=mav.signing)
 
     def queue_fast(self, codec, *values) -> None:
         """As ``queue`` for a hot-path message (quadsitl.mavlink_fast), from its field values
         in the pymavlink constructor's order; same bytes, a fraction of the cost."""
         mav = self.mav
+        try:
+            frame = codec.frame(mav.seq, mav.srcSystem, mav.srcComponent, *values)
+        except PACK_ERRORS as exc:
+            cls = self._map.get(codec.msg_id)
+            self._queue_fitted(cls(*values) if cls is not None else None, exc,
+                               codec.message_class.msg_type)
+            return
         if not self._pending:
             self._pending_since = time.monotonic()
-        self._pending += codec.frame(mav.seq, mav.srcSystem, mav.srcComponent, *values)
+        self._pending += frame
         mav.seq = (mav.seq + 1) % 256
+
+    def _queue_fitted(self, msg, exc: Exception, name: str | None = None) -> None:
+        """Queue ``msg`` (whose packing raised ``exc``) with its values fitted to their
+        fields, or skip it if even that does not pack. Counted either way, said once per
+        message type (stderr, and a STATUSTEXT after it on this link)."""
+        name = name or getattr(msg, "get_type", lambda: type(msg).__name__)()
+        cls = type(msg)
+        frame, changed = None, []
+        if hasattr(cls, "fieldtypes") and hasattr(cls, "fieldnames"):
+            try:
+                values, changed = fitted_values(msg)
+                frame = self._frame(cls(*values), self.mav)
+            except PACK_ERRORS + (AttributeError,):
+                frame = None
+        if frame is None:
+            self.counters.dropped_out += 1
+        else:
+            self.counters.clamped_out += 1
+            if not self._pending:
+                self._pending_since = time.monotonic()
+            self._pending += frame
+            self.mav.seq = (self.mav.seq + 1) % 256
+        if name in self._said_out_of_range:
+            return
+        self._said_out_of_range.add(name)
+        what = f"{name}.{','.join(changed)}" if changed and frame is not None else name
+        done = "clamped" if frame is not None else "skipped"
+        print(f"mavlink link {self._where()}: {what} out of range ({exc}): {done}; "
+              "further ones counted, not said", file=sys.stderr, flush=True)
+        self.queue(self._dialect.MAVLink_statustext_message(
+            mavlink2.MAV_SEVERITY_WARNING, f"{name} out of range: {done}"[:50].encode()))
+
+    def _where(self) -> str:
+        try:
+            host, port = self.sock.getsockname()[:2]
+            return f"{host}:{port}"
+        except OSError:
+            return "(closed)"
 
     @property
     def has_pending(self) -> bool:

@@ -81,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="an autopilot that answered and then fell silent: keep waiting for it "
                         "or a new one, physics frozen as in Gazebo's lockstep (default), or "
                         "exit with status 3 (one that never answered is always waited for)")
+    p.add_argument("--time-origin-us", type=int, default=0, metavar="N",
+                   help="add N µs to every HIL time_usec sent (HIL_SENSOR, HIL_GPS, "
+                        "HIL_STATE_QUATERNION): a source stamping from the Unix epoch, say "
+                        "1798000000000000; the control link keeps simulated time (default 0)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
 
@@ -97,7 +101,7 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
                      params=params, truth_log=args.truth_log,
                      autopilot_timeout_s=args.autopilot_timeout,
                      exit_on_autopilot_loss=args.on_autopilot_loss == "exit",
-                     quiet=args.quiet)
+                     quiet=args.quiet, time_origin_us=args.time_origin_us)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -58,6 +58,7 @@ MODE_FLAG_ARMED = 128
 SIM_COMPONENT_ID = 51
 SILENCE_REPEAT_S = 30.0   # wall time between reports of an autopilot still silent
 EXIT_AUTOPILOT_LOST = 3   # the process's exit status when it gave up on a silent autopilot
+U64_MASK = (1 << 64) - 1  # HIL time_usec is a u64: an origin near its end wraps, as a counter
 
 
 @dataclass
@@ -83,6 +84,7 @@ class SimConfig:
     autopilot_timeout_s: float = 5.0    # wall time without an answer before saying so
     exit_on_autopilot_loss: bool = False  # then exit instead of waiting
     quiet: bool = False                 # no notices on stdout (warnings still go to stderr)
+    time_origin_us: int = 0             # added to every HIL time_usec sent (a u64, wraps)
 
 
 @dataclass
@@ -98,6 +100,8 @@ class SimStats:
 
 class SimulatorNode:
     def __init__(self, cfg: SimConfig):
+        if not 0 <= cfg.time_origin_us <= U64_MASK:
+            raise ValueError("the time origin must be a u64 (0 … 2^64 − 1 µs)")
         self.cfg = cfg
         self.af = load_airframe(cfg.airframe)
         self.store = SimParamStore()
@@ -164,6 +168,17 @@ class SimulatorNode:
         self.exit_status = 0
         self._silence_reported = False
         self.truth = TruthRecorder(cfg.truth_log, N_STATE) if cfg.truth_log else None
+        # The HIL link's clock: simulated time from this origin (PX4's HIL sources stamp from
+        # their boot or the Unix epoch). Physics, control link and logs keep simulated time.
+        self._origin_us = cfg.time_origin_us
+
+    def hil_time_us(self, t_us: int) -> int:
+        """The HIL time_usec of simulated time ``t_us``."""
+        return (t_us + self._origin_us) & U64_MASK
+
+    def sim_time_us(self, hil_us: int) -> int:
+        """The simulated time of a HIL time_usec (an actuator answer's echo)."""
+        return (hil_us - self._origin_us) & U64_MASK
 
     # ---- sensors out -------------------------------------------------------------------
     def _send_sensors(self) -> None:
@@ -191,9 +206,9 @@ class SimulatorNode:
             fields |= FIELDS_BARO
         mag = self._last_mag
         pressure_pa, pressure_alt_m, temp_c = self._last_baro
-        sensor = (t_us, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
-                  mag[0], mag[1], mag[2], pressure_pa * 0.01, 0.0, pressure_alt_m, temp_c,
-                  fields, 0)
+        sensor = (self.hil_time_us(t_us), accel[0], accel[1], accel[2],
+                  gyro[0], gyro[1], gyro[2], mag[0], mag[1], mag[2], pressure_pa * 0.01, 0.0,
+                  pressure_alt_m, temp_c, fields, 0)
         self._last_sensor = sensor
 
         # One datagram per tick, HIL_SENSOR last: an autopilot that runs its loop on HIL_SENSOR
@@ -219,7 +234,8 @@ class SimulatorNode:
         ground = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
         return (
-            self.t_us, fix.fix_type, int(round(fix.lat_deg * 1e7)), int(round(fix.lon_deg * 1e7)),
+            self.hil_time_us(self.t_us), fix.fix_type, int(round(fix.lat_deg * 1e7)),
+            int(round(fix.lon_deg * 1e7)),
             int(round(fix.alt_amsl_m * 1000)), _u16(fix.h_acc_m * 100), _u16(fix.v_acc_m * 100),
             _u16(ground * 100), _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), cog,
             fix.satellites, 0, 0)
@@ -233,7 +249,7 @@ class SimulatorNode:
         k = 1000.0 / 9.80665
         fx, fy, fz = self.stepper.specific_force_frd.tolist()
         return (
-            self.t_us, x[6:10], x[10], x[11], x[12],
+            self.hil_time_us(self.t_us), x[6:10], x[10], x[11], x[12],
             int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
             _i16(x[3] * 100), _i16(x[4] * 100), _i16(x[5] * 100),
             _u16(airspeed * 100), _u16(airspeed * 100),
@@ -257,8 +273,8 @@ class SimulatorNode:
             t = m.get_type()
             if t == "HIL_ACTUATOR_CONTROLS":
                 lockstep = bool(m.flags & 1)
-                if lockstep and m.time_usec < self.t_us:
-                    continue  # a stale answer to a repeated sensor message
+                if lockstep and self.sim_time_us(m.time_usec) < self.t_us:
+                    continue  # a stale answer to a repeated sensor message (our own time)
                 self.lockstep = lockstep
                 self.got_first_actuator = True
                 self.armed = bool(m.mode & MODE_FLAG_ARMED)

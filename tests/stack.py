@@ -32,6 +32,9 @@ def deep_receive_buffer(sock: socket.socket) -> None:
             continue
 
 
+MID_AIR_M = 0.5     # above the start's height a disarm is in the air
+
+
 class Vehicle:
     """A ground station and a truth reader attached to vehicle instance ``instance``."""
 
@@ -52,6 +55,8 @@ class Vehicle:
         self.truth: list[tuple[float, float, float, float]] = []  # (t_s, n, e, d)
         self.sim_values: dict[str, float] = {}   # the simulator's NAMED_VALUE_FLOAT (TD_SPD, …)
         self.sim_params: dict[str, float] = {}   # its PARAM_VALUEs
+        self.disarms: list[tuple[str, float]] = []   # (STATUSTEXT, truth altitude m) each
+        self.mid_air_disarm_expected = False   # a test that cuts the motors in flight says so
         self.heartbeats = True    # False: the ground station falls silent (link-loss tests)
         self.heartbeat_period_s = 1.0   # wall time between our heartbeats (GCS link)
         self._hello_at = 0.0
@@ -71,6 +76,15 @@ class Vehicle:
     def close(self) -> None:
         self.gcs.close()
         self.ctl.close()
+        self.assert_no_mid_air_disarm()
+
+    def assert_no_mid_air_disarm(self, max_alt_m: float = MID_AIR_M) -> None:
+        """Every disarm this station heard came on the ground (the truth within ``max_alt_m``
+        of the start's height), unless the test cut the motors in flight on purpose."""
+        if self.mid_air_disarm_expected:
+            return
+        high = [(text, round(alt, 2)) for text, alt in self.disarms if alt > max_alt_m]
+        assert not high, f"disarmed in the air: {high}"
 
     # ---- receiving ------------------------------------------------------------------------
     def pump(self) -> None:
@@ -93,6 +107,8 @@ class Vehicle:
             self.log.append(m)
             if t == "STATUSTEXT":
                 self.texts.append(m.text)
+                if m.text.startswith("Disarmed"):
+                    self.disarms.append((m.text, self.truth_alt_m()))
         for m in iter(lambda: self.ctl.recv_match(blocking=False), None):
             got = True
             t = m.get_type()

@@ -21,6 +21,8 @@ from ._fmath import NAN, NAN3, quat4, yaw_from_quat
 from .attitude_control import AttitudeControl, AttitudeControlParams, AttitudeControlStatus
 from .inner_loop_kernel import InnerLoopKernel
 from .mixer import Mixer, MixerParams, MixerStatus
+from .oscillation_guard import (OscillationGuard, OscillationGuardParams,
+                                max_angular_acceleration_radps2)
 from .position_control import PositionControl, PositionControlParams, PositionControlStatus
 from .rate_control import RateControl, RateControlParams, RateControlStatus
 
@@ -88,6 +90,7 @@ class CascadeGains:
     rate: RateControlParams = field(default_factory=RateControlParams)
     mixer: MixerParams = field(default_factory=MixerParams)
     cascade: CascadeParams = field(default_factory=CascadeParams)
+    oscillation: OscillationGuardParams = field(default_factory=OscillationGuardParams)
 
 
 class CascadedPid:
@@ -108,6 +111,7 @@ class CascadedPid:
         self._inertia = af.inertia_diag_kgm2
         kernel = InnerLoopKernel(len(af.rotors), self._inertia) if compiled else None
         self._kernel = kernel if kernel is not None and kernel.available else None
+        self.guard = OscillationGuard(max_angular_acceleration_radps2(af), g.oscillation)
         self.reset()
 
     @property
@@ -118,6 +122,9 @@ class CascadedPid:
         self.position.reset()
         self.attitude.reset()
         self.rate.reset()
+        self.guard.reset()
+        self.guard.frozen = self.mixer.failed_rotor is not None
+        self.rate.set_gain_scale(self.guard.scales)
         self.mixer.reset()
         self._calls_since_pos: int | None = None   # None: not run since reset, run next
         self._pos_dt = 0.0
@@ -132,6 +139,8 @@ class CascadedPid:
         """Fly on the other rotors without yaw control (0-based ``index``), or on all again."""
         self.mixer.set_failed_rotor(index)
         self.attitude.yaw_free = index is not None
+        # A lost rotor shakes the frame through the loop: not the gains' oscillation.
+        self.guard.frozen = index is not None
 
     def position_due(self) -> bool:
         """True if the position loop is due (every QS_POS_LOOP_DIV-th IMU sample, and at once
@@ -194,6 +203,7 @@ class CascadedPid:
                 ast, rst, torque, mst = r
                 st = self._status = CascadeStatus(mst.motor_cmd, armed, landed, pos_ran, pst,
                                                   ast, rst, torque, mst)
+                self._guard(rst, dt_s, hold)
                 return st
             thrust_n = pst.thrust_sp_n
         if ov is None:
@@ -216,4 +226,10 @@ class CascadedPid:
         mst = self.mixer.update(thrust_n, torque, armed)
         st = self._status = CascadeStatus(mst.motor_cmd, armed, landed, pos_ran, pst, ast, rst,
                                           torque, mst)
+        self._guard(rst, dt_s, hold)
         return st
+
+    def _guard(self, rst, dt_s: float, hold: bool) -> None:
+        """The oscillation guard sees every output; its gain scales apply from the next sample."""
+        if self.guard.update(rst.ang_acc_sp_frd_radps2, dt_s, not hold):
+            self.rate.set_gain_scale(self.guard.scales)

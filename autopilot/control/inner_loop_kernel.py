@@ -240,7 +240,7 @@ class InnerLoopKernel:
         p[L["col_pitch"]], p[L["col_yaw"]] = mixer._col_pitch, mixer._col_yaw
         p[L["thresh"]] = mixer._thresh
         p[L["brow1"]], p[L["brow2"]], p[L["brow3"]] = mixer._brows[1:]
-        self._key = (ap, rp, mixer.params, mixer._col_thr)
+        self._key = (ap, rp, mixer.params, mixer._col_thr, rate._kp)
 
     def update(self, att: AttitudeControl, rate: RateControl, mixer: Mixer, q, q_sp,
                yaw_ff: float, rates, dt_s: float, hold: bool, thrust_n: float):
@@ -250,7 +250,8 @@ class InnerLoopKernel:
         if ap.roll_relay_radps > 0.0 or ap.pitch_relay_radps > 0.0:
             return None
         k = self._key
-        if not k or k[0] is not ap or k[1] is not rp or k[2] is not mp or k[3] is not mixer._col_thr:
+        if (not k or k[0] is not ap or k[1] is not rp or k[2] is not mp
+                or k[3] is not mixer._col_thr or k[4] is not rate._kp):
             self._load_params(att, rate, mixer)
         if not (_isfinite(yaw_ff) and not att.yaw_free):
             yaw_ff = 0.0

@@ -207,6 +207,23 @@ class PositionControl:
         self._hover = p.thr_hover
 
     @property
+    def hover_thrust(self) -> float:
+        """The hover thrust in use (normalised): MPC_THR_HOVER, or what was learned in flight."""
+        return self._hover
+
+    def set_hover_thrust(self, hover: float) -> None:
+        """Fly on a new hover thrust (the hover thrust estimator's) without a thrust step: the
+        vertical integrator takes up the difference, as PX4's updateHoverThrust does. Thrust
+        t = h·(a/g − 1) stays the same for the last acceleration setpoint a when
+        a' = g + (h/h')·(a − g)."""
+        if not (_isfinite(hover) and 0.0 < hover < 1.0) or hover == self._hover:
+            return
+        az = self._status.acc_sp_ned_mps2[2]
+        if _isfinite(az):
+            self._int_z += (_G + (self._hover / hover) * (az - _G)) - az
+        self._hover = hover
+
+    @property
     def max_thrust_n(self) -> float:
         """Collective thrust of all rotors at full speed: the newtons of normalised thrust 1."""
         return self._max_thrust_n

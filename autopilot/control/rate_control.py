@@ -90,15 +90,30 @@ class RateControl:
     @params.setter
     def params(self, p: RateControlParams) -> None:
         self._p = p
-        self._kp = (p.rollrate_k * p.rollrate_p, p.pitchrate_k * p.pitchrate_p,
-                    p.yawrate_k * p.yawrate_p)
         self._ki = (p.rollrate_k * p.rollrate_i, p.pitchrate_k * p.pitchrate_i,
                     p.yawrate_k * p.yawrate_i)
-        self._kd = (p.rollrate_k * p.rollrate_d, p.pitchrate_k * p.pitchrate_d,
-                    p.yawrate_k * p.yawrate_d)
+        self._set_pd(getattr(self, "_pd_scale", (1.0, 1.0, 1.0)))
         self._kff = (p.rollrate_ff, p.pitchrate_ff, p.yawrate_ff)
         self._ilim = (p.rr_int_lim, p.pr_int_lim, p.yr_int_lim)
         self._alpha_cache = (None, 1.0)
+
+    def _set_pd(self, scale) -> None:
+        p = self._p
+        self._pd_scale = tuple(scale)
+        sx, sy, sz = scale
+        self._kp = (sx * p.rollrate_k * p.rollrate_p, sy * p.pitchrate_k * p.pitchrate_p,
+                    sz * p.yawrate_k * p.yawrate_p)
+        self._kd = (sx * p.rollrate_k * p.rollrate_d, sy * p.pitchrate_k * p.pitchrate_d,
+                    sz * p.yawrate_k * p.yawrate_d)
+
+    def set_gain_scale(self, scale_frd) -> None:
+        """Multiply each axis's P and D (not I or FF) by ``scale_frd`` (the oscillation
+        guard's), until the next call; 1 = the parameters' gains."""
+        self._set_pd(scale_frd)
+
+    @property
+    def gain_scale(self) -> tuple:
+        return self._pd_scale
 
     def reset(self) -> None:
         self._int = [0.0, 0.0, 0.0]

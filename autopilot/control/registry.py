@@ -53,6 +53,24 @@ class ControllerRegistry:
         self.report: ControllerReport | None = None
         self.status = None
         self._pid_flew = False
+        self.stood_down = ""     # why the selected model-based controller does not fly
+
+    @property
+    def pid_flies(self) -> bool:
+        """The cascaded PID makes the motor commands: selected, or in place of a model-based
+        controller that stood down."""
+        return self.selected == "pid" or bool(self.stood_down)
+
+    def stand_down(self, reason: str) -> str | None:
+        """The model-based controllers' models (the configured airframe's mass, inertia and
+        rotors) do not fit the vehicle: the PID flies until a restart. A STATUSTEXT line
+        (≤ 50 characters) the first time, if one of them was selected."""
+        if self.stood_down:
+            return None
+        self.stood_down = reason
+        if self.selected == "pid":
+            return None
+        return f"{self.selected.upper()} off, PID flies: {reason}"[:50]
 
     @property
     def active(self):
@@ -140,6 +158,7 @@ class ControllerRegistry:
                 ctrl.reset()
         self.status = self.report = None
         self._pid_flew = False
+        self.stood_down = ""
 
     def _report(self, st) -> ControllerReport:
         nan = math.nan

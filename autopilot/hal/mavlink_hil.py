@@ -10,12 +10,14 @@ armed), ``flags`` bit 0 lockstep.
 
 The scalings live here and nowhere else; the node sees ``autopilot.hal``'s SI dataclasses.
 
-A new simulator process starts its clock at 0 again. HIL_SENSOR time going back by more than
-RESTART_BACKSTEP_US (reordering on a network moves it by a tick or two; a resent sample keeps
-it) is taken for one: a SensorRestart goes first, and from then on the simulator's times are
-shifted so that the autopilot clock continues (its timers never see time run backwards);
-actuator answers carry the simulator's own time again. A simulator's HEARTBEAT (it sends one
-while paused) counts in ``beats``.
+Times: the simulator's ``time_usec`` may have any origin (0, its boot, the Unix epoch); the
+backend puts every reading on the autopilot clock through a ``SourceClock``
+(autopilot.hal.clock): boot-relative when the node opens it (the first sample is 0), the
+source's own time otherwise. A step back of more than a second is a new simulator (a
+SensorRestart goes first), a step forward of more than 10 s a jumped clock (a ClockJump); both
+re-anchor so that the autopilot clock continues. Actuator answers carry the very ``time_usec``
+of the HIL_SENSOR they answer (the simulator's lockstep matches on it). A simulator's
+HEARTBEAT (it sends one while paused) counts in ``beats``.
 HIL_SENSOR is decoded in two steps: the IMU part at once (the lockstep answer needs it), the
 magnetometer and barometer on first ``mag()`` / ``baro()``, which the node calls after its
 answer has gone.
@@ -23,10 +25,11 @@ answer has gone.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from autopilot.estimator.samples import MagSample
-from autopilot.hal import (BaroReading, BatteryReading, GnssFix, GroundTruth, Hal, ImuFrame,
-                           SensorRestart)
+from autopilot.hal import BaroReading, BatteryReading, GnssFix, GroundTruth, Hal, ImuFrame
+from autopilot.hal.clock import SourceClock
 from quadsitl.mavlink_fast import HIL_ACTUATOR_CONTROLS
 from quadsitl.mavlink_udp import MavlinkUdp, parse_endpoint
 
@@ -40,8 +43,8 @@ MODE_CUSTOM = 1            # HIL_ACTUATOR_CONTROLS.mode: MAV_MODE_FLAG_CUSTOM_MO
 MODE_ARMED = 128           # … + MAV_MODE_FLAG_SAFETY_ARMED
 FLAG_LOCKSTEP = 1
 UNKNOWN_U16 = 65535
-RESTART_BACKSTEP_US = 1_000_000
-TICK_US = 4000             # the gap put between the old clock's end and the new one's start
+ANSWERS_KEPT = 64          # HIL_SENSOR times awaiting their answer (one per frame, in order)
+LAT_MAX_E7, LON_MAX_E7 = 900_000_000, 1_800_000_000   # ±90°, ±180° in 1e-7 degrees
 _UNUSED_CONTROLS = [0.0] * 12      # HIL_ACTUATOR_CONTROLS channels 5..16
 _TIMED = frozenset({"HIL_SENSOR", "HIL_GPS", "HIL_STATE_QUATERNION"})
 
@@ -50,9 +53,9 @@ class HilSensorFrame(ImuFrame):
     """An ImuFrame from a HIL_SENSOR message: IMU fields now, mag and baro on demand."""
     __slots__ = ("_msg",)
 
-    def __init__(self, m, offset_us: int = 0):
+    def __init__(self, m, time_us: int):
         f = m.fields_updated
-        self.time_us = m.time_usec + offset_us
+        self.time_us = time_us
         self.accel_frd_mps2 = (m.xacc, m.yacc, m.zacc)
         self.gyro_frd_radps = (m.xgyro, m.ygyro, m.zgyro)
         self.accel_ok = f & FIELDS_ACCEL == FIELDS_ACCEL
@@ -81,8 +84,8 @@ class HilSensorFrame(ImuFrame):
         return self._baro
 
 
-def gnss_from_hil_gps(m, offset_us: int = 0) -> GnssFix:
-    return GnssFix(m.time_usec + offset_us, m.fix_type, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
+def gnss_from_hil_gps(m, time_us: int) -> GnssFix:
+    return GnssFix(time_us, m.fix_type, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
                    (m.vn * 0.01, m.ve * 0.01, m.vd * 0.01),
                    m.eph * 0.01 if m.eph != UNKNOWN_U16 else math.inf,
                    m.epv * 0.01 if m.epv != UNKNOWN_U16 else math.inf,
@@ -98,8 +101,8 @@ def battery_from_status(m, time_us: int) -> BatteryReading:
                           m.battery_remaining * 0.01 if m.battery_remaining >= 0 else math.nan)
 
 
-def truth_from_hil_state(m, offset_us: int = 0) -> GroundTruth:
-    return GroundTruth(m.time_usec + offset_us, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
+def truth_from_hil_state(m, time_us: int) -> GroundTruth:
+    return GroundTruth(time_us, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
                        (m.vx * 0.01, m.vy * 0.01, m.vz * 0.01), tuple(m.attitude_quaternion),
                        (m.rollspeed, m.pitchspeed, m.yawspeed))
 
@@ -107,20 +110,25 @@ def truth_from_hil_state(m, offset_us: int = 0) -> GroundTruth:
 class MavlinkHil(Hal):
     """PX4's HIL interface on one MAVLink UDP link (``link``, a ``MavlinkUdp``)."""
 
-    def __init__(self, link: MavlinkUdp, lockstep: bool = True):
+    def __init__(self, link: MavlinkUdp, lockstep: bool = True, boot_relative: bool = False):
+        """``boot_relative``: the autopilot clock starts at 0 on the first sample, whatever the
+        simulator's origin (the node opens it so); else it is the simulator's own time."""
         self.link = link
         self.lockstep = lockstep
         self._flags = FLAG_LOCKSTEP if lockstep else 0
-        self._time_us = 0     # the latest HIL_SENSOR's: BATTERY_STATUS carries no time
-        self._offset_us = 0   # autopilot clock − simulator clock (non-zero after a restart)
-        self._seen_sensor = False
+        self.clock = SourceClock(boot_relative)
+        # (autopilot time, simulator time) of each HIL_SENSOR not yet answered: the answer
+        # echoes the simulator's time exactly, whatever re-anchoring happened in between.
+        self._answers: deque = deque(maxlen=ANSWERS_KEPT)
         self.beats = 0
 
     @classmethod
-    def open(cls, endpoint: str, system_id: int, component_id: int) -> "MavlinkHil":
+    def open(cls, endpoint: str, system_id: int, component_id: int,
+             boot_relative: bool = False) -> "MavlinkHil":
         """``udpin:HOST:PORT`` (bind, the simulator speaks first) or ``udpout:HOST:PORT``."""
         kind, host, port = parse_endpoint(endpoint)
-        return cls(MavlinkUdp(kind, host, port, system_id, component_id))
+        return cls(MavlinkUdp(kind, host, port, system_id, component_id),
+                   boot_relative=boot_relative)
 
     # ---- the node's loop hooks ---------------------------------------------------------
     def fileno(self) -> int:
@@ -137,40 +145,50 @@ class MavlinkHil(Hal):
         """The readings in MAVLink messages received on the link (oldest first); messages
         of no use to the flight stack are counted as ignored."""
         out = []
+        convert = self.clock.convert
         for m in msgs:
             t = m.get_type()
             if t in _TIMED:
-                # (A new simulator's first datagram has its GPS and truth before HIL_SENSOR.)
-                if self._seen_sensor and \
-                        m.time_usec + self._offset_us < self._time_us - RESTART_BACKSTEP_US:
-                    out.append(self._restart(m.time_usec))
-                if t == "HIL_SENSOR":
-                    self._seen_sensor = True
-                    self._time_us = m.time_usec + self._offset_us
-                    out.append(HilSensorFrame(m, self._offset_us))
+                # (A new simulator's first datagram has its GPS and truth before HIL_SENSOR:
+                # any of them may anchor the clock or find it restarted.)
+                sensor = t == "HIL_SENSOR"
+                time_us, event = convert(m.time_usec, sensor)
+                if event is not None:
+                    out.append(event)
+                if sensor:
+                    self._answers.append((time_us, m.time_usec))
+                    out.append(HilSensorFrame(m, time_us))
+                elif not (-LAT_MAX_E7 <= m.lat <= LAT_MAX_E7
+                          and -LON_MAX_E7 <= m.lon <= LON_MAX_E7):
+                    # an int32 holds ±214°: no place on Earth, refused as a receiver's
+                    # driver would (the local frame could not be built on it)
+                    self.link.counters.bad_values += 1
                 elif t == "HIL_GPS":
-                    out.append(gnss_from_hil_gps(m, self._offset_us))
+                    out.append(gnss_from_hil_gps(m, time_us))
                 else:
-                    out.append(truth_from_hil_state(m, self._offset_us))
+                    out.append(truth_from_hil_state(m, time_us))
             elif t == "BATTERY_STATUS":
-                out.append(battery_from_status(m, self._time_us))
+                # BATTERY_STATUS carries no time: the latest sample's
+                out.append(battery_from_status(m, self.clock.time_us))
             elif t == "HEARTBEAT":
                 self.beats += 1
             else:
                 self.link.counters.ignored_messages += 1
         return out
 
-    def _restart(self, sim_time_us: int) -> SensorRestart:
-        backstep = self._time_us - (sim_time_us + self._offset_us)
-        self._offset_us = self._time_us + TICK_US - sim_time_us
-        self._time_us += TICK_US   # a second message of the same datagram is not one again
-        return SensorRestart(self._time_us, backstep)
-
     # ---- out ---------------------------------------------------------------------------
     def write_actuators(self, time_us: int, motor_cmd, armed: bool) -> None:
+        sim_us = None
+        answers = self._answers
+        while answers:   # the node answers each frame once, in order: normally the first
+            t_us, source_us = answers.popleft()
+            if t_us == time_us:
+                sim_us = source_us
+                break
+        if sim_us is None:
+            sim_us = self.clock.source_us(time_us)
         link = self.link
-        link.queue_fast(HIL_ACTUATOR_CONTROLS, time_us - self._offset_us,
-                        [*motor_cmd, *_UNUSED_CONTROLS],
+        link.queue_fast(HIL_ACTUATOR_CONTROLS, sim_us, [*motor_cmd, *_UNUSED_CONTROLS],
                         MODE_CUSTOM + MODE_ARMED if armed else MODE_CUSTOM, self._flags)
         link.flush()
 

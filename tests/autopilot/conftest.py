@@ -17,5 +17,10 @@ def vehicle_factory(spawn):
         return v
 
     yield make
+    failures = []
     for v in made:
-        v.close()
+        try:
+            v.close()          # and no disarm in the air (Vehicle.assert_no_mid_air_disarm)
+        except AssertionError as exc:
+            failures.append(str(exc))
+    assert not failures, failures

@@ -7,7 +7,7 @@ import pytest
 from fuzz import harness, targets
 
 CI_EXAMPLES = {"datagram": 400, "vehicle": 150, "mission_file": 200, "mission_store": 200,
-               "param_files": 200, "airframe": 150}
+               "param_files": 200, "airframe": 150, "hil_link": 100}
 
 
 @pytest.mark.slow

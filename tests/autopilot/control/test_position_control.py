@@ -309,3 +309,32 @@ def test_huge_inputs_stay_finite(airframe):
     st = pc.update((1e300, -1e300, 1e300), (1e300, 0, 0), (0, 0, 0), (1e308, 0, 0),
                    (1e308, 1e308, 1e308), 1e300, 0.0, 0.01)
     assert _all_finite(st)
+
+
+def test_a_new_hover_thrust_moves_the_integrator_not_the_thrust(airframe):
+    # Climbing at 1 m/s short of its setpoint: a = 4·(−1) + 0 = −4 m/s² (NED), thrust
+    # 0.5·(−4/g − 1)·T_max. At h' = 0.3 the same thrust needs a' = g + (0.5/0.3)(a − g).
+    pc = ctl(airframe)
+    before = pc.update((0, 0, -5), (0, 0, 0), NAN3, (0, 0, -1.0), NAN3, 0.0, 0.0, 0.004)
+    pc.set_hover_thrust(0.3)
+    assert pc.hover_thrust == 0.3
+    # (the first step also integrated −1 m/s · 2/s · 4 ms = −0.008 m/s²)
+    a_new = G + (0.5 / 0.3) * (-4.0 - G) - 0.008
+    after = pc.update((0, 0, -5), (0, 0, 0), NAN3, (0, 0, -1.0), NAN3, 0.0, 0.0, 1e-9)
+    assert after.acc_sp_ned_mps2[2] == pytest.approx(a_new, abs=1e-6)
+    assert after.thrust_sp_n == pytest.approx(before.thrust_sp_n, rel=1e-3)
+
+
+def test_hovering_on_a_learned_hover_thrust_needs_no_integrator(airframe):
+    pc = ctl(airframe)
+    pc.set_hover_thrust(0.3)
+    pc.reset()                      # a new flight: the integrator starts from zero
+    st = pc.update((0, 0, -5), (0, 0, 0), (0, 0, -5), NAN3, NAN3, 0.0, 0.0, 0.004)
+    assert st.thrust_sp_n == pytest.approx(0.3 * MAX_THRUST_N, rel=1e-12)
+
+
+def test_a_hover_thrust_outside_zero_to_one_is_ignored(airframe):
+    pc = ctl(airframe)
+    for bad in (math.nan, 0.0, 1.0, -0.2, math.inf):
+        pc.set_hover_thrust(bad)
+        assert pc.hover_thrust == 0.5
