@@ -106,7 +106,8 @@ class CascadedPid:
         self.position = PositionControl(af, g.position)
         self.attitude = AttitudeControl(g.attitude)
         self.rate = RateControl(g.rate)
-        self.mixer = Mixer(af, g.mixer)
+        # THR_MDL_FAC from the configured airframe file unless given (the integrator's word)
+        self.mixer = Mixer(af, g.mixer if gains is not None else MixerParams.for_airframe(af))
         self.params = g.cascade
         self._inertia = af.inertia_diag_kgm2
         kernel = InnerLoopKernel(len(af.rotors), self._inertia) if compiled else None

@@ -11,7 +11,10 @@ to no less than a tenth); this is the same idea in our units:
   low-pass) is rectified and low-passed (τ = 0.3 s): the oscillation's amplitude, rad/s²;
 * above QS_OSC_AMP × the configured airframe's largest angular acceleration on that axis the
   axis's gain scale falls at QS_OSC_DROP per second (proportionally), to QS_OSC_MIN at least;
-* below a quarter of it the scale recovers with a time constant of QS_OSC_REC_T, back to 1.
+* below a quarter of it the scale recovers with a time constant of QS_OSC_REC_T, but only up
+  to a ceiling: each time an axis starts ringing its ceiling becomes half the scale it rang
+  at, so the gain settles below where the loop rings instead of finding the edge again and
+  again (each bout saturates the mixer and costs thrust).
 
 In the air only (on the ground the integrators and outputs are held anyway). Pure: outputs
 and dt passed in; ``scales`` is what the cascade multiplies the P and D gains by.
@@ -29,6 +32,7 @@ HF_CUTOFF_HZ = 25.0       # an unstable rate loop rings near the sample rate; ma
 AMP_TAU_S = 0.3           # the rectified high-frequency output's low-pass: a step's transient
                           # (≈ 6 ms) averages away, a ringing loop does not
 QUANTUM = 0.02            # scales move in steps of 2 % (the compiled loop reloads its gains)
+CEILING = 0.5             # a ringing axis's gain never recovers past half where it rang
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,8 @@ class OscillationGuard:
         self._lp = [0.0, 0.0, 0.0]
         self._amp = [0.0, 0.0, 0.0]
         self._scale = [1.0, 1.0, 1.0]
+        self._ceiling = [1.0, 1.0, 1.0]
+        self._ringing = [False, False, False]
         self.scales = (1.0, 1.0, 1.0)
 
     def status(self) -> OscillationGuardStatus:
@@ -85,9 +91,15 @@ class OscillationGuard:
             limit = p.amp_frac * self._max[i]
             s = self._scale[i]
             if self._amp[i] > limit:
+                if not self._ringing[i]:
+                    self._ringing[i] = True
+                    self._ceiling[i] = max(p.min_scale, min(self._ceiling[i], CEILING * s))
                 s = max(p.min_scale, s * (1.0 - min(0.5, p.drop_per_s * dt_s)))
-            elif self._amp[i] < 0.25 * limit and s < 1.0:
-                s = min(1.0, s + (1.0 - s) * dt_s / p.recover_s + 1e-4 * dt_s)
+            elif self._amp[i] < 0.25 * limit:
+                self._ringing[i] = False
+                top = self._ceiling[i]
+                if s < top:
+                    s = min(top, s + (top - s) * dt_s / p.recover_s + 1e-4 * dt_s)
             self._scale[i] = s
         quantised = tuple(q if abs(s - q) < QUANTUM else s
                           for s, q in zip(self._scale, self.scales))

@@ -122,6 +122,7 @@ def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_
                            ap_args=("--log-queue", "300"))
     take_off(v, 3.0)
     v.fly_for(15.0)
+    v.mid_air_disarm_expected = True     # the log ends with the motors cut in the air
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED
     v.wait(lambda: not v.armed, 30, "disarm")
     [path] = glob.glob(str(tmp_path / "*.mcap"))
@@ -138,6 +139,7 @@ def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_
 def test_the_log_downloads_over_mavlink_byte_for_byte(logging_vehicle, tmp_path):
     v, _ = logging_vehicle(str(tmp_path))
     take_off(v, 2.0)
+    v.mid_air_disarm_expected = True     # the log ends with the motors cut in the air
     assert v.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196) == MAV.MAV_RESULT_ACCEPTED
     v.wait(lambda: not v.armed, 30, "disarm")
     [path] = glob.glob(str(tmp_path / "*.mcap"))

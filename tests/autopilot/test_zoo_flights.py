@@ -15,7 +15,7 @@ from quadsitl import mission_item as mi
 from quadsitl.airframe import available_airframes, hover_command, load_airframe
 from quadsitl.geodesy import LocalTangentPlane
 from tests.autopilot.test_mission_flight import set_mode, upload
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 ALT_M = 5.0
@@ -64,9 +64,15 @@ def test_default_autopilot_flies_every_zoo_frame_and_learns_its_hover_thrust(
     items = square_items(home_ltp)
     assert upload(v, items) == MAV.MAV_MISSION_ACCEPTED
 
-    # Take off and hold: the hold judged around where it settled, after 5 s.
-    v.take_off(ALT_M, settle_s=5.0)
-    hover_started_s = v.sim_time_s()
+    # Take off, hover 10 s: what it learned by then is the command its mixer gives for the
+    # learned hover thrust (thrust quadratic in command, THR_MDL_FAC = 1), against the
+    # frame's true hover command.
+    v.take_off(ALT_M, settle_s=10.0)
+    truth = hover_command(load_airframe(frame))
+    learned = math.sqrt(hte["HTE_HOVER"])
+    assert hte["HTE_VALID"] == 1.0
+    assert abs(learned / truth - 1.0) < 0.05, (frame, learned, truth)
+    # The 30 s hold, judged around where it holds.
     held = v.fly_for(HOLD_S)
     assert v.armed and not v.disarms
     n0 = sum(s[1] for s in held) / len(held)
@@ -75,15 +81,8 @@ def test_default_autopilot_flies_every_zoo_frame_and_learns_its_hover_thrust(
     worst = max(math.dist((n, e, d), (n0, e0, d0)) for _, n, e, d in held)
     assert worst < 0.5, (frame, worst)
     assert abs(-d0 - ALT_M) < 0.5, (frame, d0)
-
-    # What it learned: the command its mixer gives for the learned hover thrust (thrust
-    # quadratic in command, THR_MDL_FAC = 1) against the frame's true hover command.
-    truth = hover_command(load_airframe(frame))
-    learned = math.sqrt(hte["HTE_HOVER"])
-    assert hte["HTE_VALID"] == 1.0
-    assert abs(learned / truth - 1.0) < 0.05, (frame, learned, truth)
     print(f"{frame}: hover command learned {learned:.3f}, true {truth:.3f}; hold worst "
-          f"{worst:.2f} m; hover from t = {hover_started_s:.1f} s")
+          f"{worst:.2f} m")
 
     # The square, then the landing: touchdown ≤ 1 m/s and the disarm on the ground only.
     mark = len(v.log)

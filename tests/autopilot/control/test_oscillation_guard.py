@@ -45,7 +45,7 @@ def test_a_manoeuvre_step_or_a_slow_swing_keeps_the_gains():
     assert g.scales == (1.0, 1.0, 1.0)
 
 
-def test_the_gain_recovers_once_quiet_and_never_changes_on_the_ground_or_frozen():
+def test_the_gain_recovers_once_quiet_to_below_where_it_rang_and_never_on_the_ground():
     g = OscillationGuard(MAX, OscillationGuardParams(recover_s=10.0))
     for k in range(int(2.0 / DT)):
         g.update((0.0, 0.0, 10.0 if k % 2 else -10.0), DT, True)
@@ -58,7 +58,11 @@ def test_the_gain_recovers_once_quiet_and_never_changes_on_the_ground_or_frozen(
     g.frozen = False
     for _ in range(int(10.0 / DT)):                          # one time constant of quiet
         g.update((0.0, 0.0, 0.0), DT, True)
-    assert g.scales[2] == pytest.approx(1.0 - (1.0 - low) / math.e, abs=0.05)
+    # towards 0.5 (the ceiling: half the full gain it first rang at)
+    assert g.scales[2] == pytest.approx(0.5 - (0.5 - low) / math.e, abs=0.05)
+    for _ in range(int(100.0 / DT)):
+        g.update((0.0, 0.0, 0.0), DT, True)
+    assert g.scales[2] == pytest.approx(0.5, abs=0.02)
     g.reset()
     assert g.scales == (1.0, 1.0, 1.0)
 
@@ -97,3 +101,21 @@ def test_a_450_configured_cascade_holds_a_250_frame_with_the_guard_and_rings_wit
     assert ringing(cmds) < 0.01, ringing(cmds)
     assert np.abs(pos[-500:] - (0.0, 0.0, -50.0)).max() < 0.1
     assert c.guard.scales[2] < 0.6         # the yaw axis (9.5× its authority) rang
+
+
+def test_each_new_bout_of_ringing_lowers_the_ceiling_the_gain_returns_to():
+    g = OscillationGuard(MAX, OscillationGuardParams(recover_s=1.0))
+
+    def ring(seconds):
+        for k in range(int(seconds / DT)):
+            g.update((0.0, 0.0, 10.0 if k % 2 else -10.0), DT, True)
+
+    def quiet(seconds):
+        for _ in range(int(seconds / DT)):
+            g.update((0.0, 0.0, 0.0), DT, True)
+    ring(0.2)
+    quiet(20.0)
+    assert g.scales[2] == pytest.approx(0.5, abs=0.02)     # rang at 1.0
+    ring(0.2)
+    quiet(20.0)
+    assert g.scales[2] == pytest.approx(0.25, abs=0.02)    # rang again at 0.5
