@@ -38,8 +38,8 @@ class HoverLearning:
 
     def hover_thrust(self) -> float:
         """Normalised hover thrust to fly on: the estimate once valid (MPC_USE_HTE = 1)."""
-        st = self.estimator.status()
-        return st.hover_thrust if self.use_estimate and st.valid else self._thr_hover
+        est = self.estimator
+        return est.hover_thrust if est.valid and self.use_estimate else self._thr_hover
 
     def status(self) -> HoverThrustEstimatorStatus:
         return self.estimator.status()

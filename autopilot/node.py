@@ -154,6 +154,7 @@ class AutopilotNode:
         self.motor_monitor = MotorMonitor(self.af)
         self.hover = HoverLearning(self.store.hte, self.store.pos.thr_hover)
         self._learned_weight_n: float | None = None
+        self._cascade_flew = False
         self._gains_reported = False
         self.geofence = Geofence()
         self.terminated = False          # DO_FLIGHTTERMINATION or a Terminate failsafe
@@ -392,6 +393,8 @@ class AutopilotNode:
         # The answer is on its way and the simulator computes its next tick meanwhile: the
         # outer loops, the filter's delayed-horizon step, health and telemetry run now, off
         # the lockstep's critical path (PX4 runs them apart from the rate loop, too).
+        if self._cascade_flew:
+            self.cascade.watch_oscillation(dt_s)
         outer_ran = self._position_control(dt_s)
         t4 = perf()
         if outer_ran:
@@ -490,7 +493,9 @@ class AutopilotNode:
         landed = self._landed
         ctrl = self.controllers
         override = self.cascade.override
-        if ctrl.pid_flies or (override is not None and not ctrl.flies(override)):
+        self._cascade_flew = ctrl.pid_flies or (override is not None
+                                                and not ctrl.flies(override))
+        if self._cascade_flew:
             # Offboard attitude targets the selected controller cannot fly go to the
             # cascade's attitude stage.
             st = self.cascade.update_attitude(state, dt_s, landed=landed, armed=armed)
@@ -592,37 +597,54 @@ class AutopilotNode:
             mode == FlightMode.MISSION and self.navigator.mission is not None
             and self.navigator.mission.taking_off)
 
+    def _report_hover_thrust(self) -> None:
+        """Once a simulated second: the estimate to both stations, and to the log in flight."""
+        hte = self.hover.status()
+        for name, value in telemetry.hover_thrust_values(hte):
+            msg = telemetry.named_value_float(self.time_us // 1000, name, value)
+            for link in (self.gcs, self.api):
+                link.queue(msg)
+        if self.commander.armed:
+            self.logs.recorder.event(self.time_us, "hover_thrust", "estimate",
+                                     hover_thrust=hte.hover_thrust, variance=hte.variance,
+                                     valid=hte.valid)
+
     def _judge_frame(self, armed: bool, max_thrust_n: float) -> None:
         """The motor monitor judges the collective on the weight learned in this flight (the
         last valid hover thrust estimate; none yet: nothing judged). Its torques rest on the
         configured airframe's inertia and geometry: on a frame whose hover thrust is more than
         FRAME_MISMATCH from MPC_THR_HOVER it stands down, saying why, rather than call a
         healthy motor failed."""
+        est, mm = self.hover.estimator, self.motor_monitor
         if not armed:
             self._learned_weight_n = None
-        st = self.hover.status()
-        if armed and st.valid:
-            self._learned_weight_n = st.hover_thrust * max_thrust_n
-            configured = self.store.pos.thr_hover
-            mm = self.motor_monitor
-            if abs(st.hover_thrust / configured - 1.0) > FRAME_MISMATCH:
-                # ≤ 50 characters: one STATUSTEXT each
-                if not mm.stood_down:
-                    mm.stand_down()
-                    self.statustext(f"Motor monitor off: frame differs, hover "
-                                    f"{st.hover_thrust:.2f}", mavlink2.MAV_SEVERITY_WARNING)
-                text = self.controllers.stand_down(f"hover {st.hover_thrust:.2f} not "
-                                                   f"{configured:.2f}")
-                if text:
-                    self.statustext(text, mavlink2.MAV_SEVERITY_WARNING)
-        self.motor_monitor.set_weight_n(self._learned_weight_n)
-        scales = self.cascade.guard.scales
-        if not armed:
             self._gains_reported = False
-        elif not self._gains_reported and min(scales) < 0.5:
-            self._gains_reported = True
-            self.statustext("Rate gains cut to {:.2f}/{:.2f}/{:.2f}: oscillation".format(*scales),
+        elif est.valid:
+            h = est.hover_thrust
+            self._learned_weight_n = h * max_thrust_n
+            if not (mm.stood_down and self.controllers.stood_down):
+                configured = self.store.pos.thr_hover
+                if abs(h / configured - 1.0) > FRAME_MISMATCH:
+                    self._stand_down_models(h, configured)
+        mm.set_weight_n(self._learned_weight_n)
+        if armed and not self._gains_reported:
+            scales = self.cascade.guard.scales
+            if min(scales) < 0.5:
+                self._gains_reported = True
+                self.statustext("Rate gains cut to {:.2f}/{:.2f}/{:.2f}: oscillation"
+                                .format(*scales), mavlink2.MAV_SEVERITY_WARNING)
+
+    def _stand_down_models(self, hover: float, configured: float) -> None:
+        """The motor monitor and the model-based controllers, once each (≤ 50 characters: one
+        STATUSTEXT each)."""
+        mm = self.motor_monitor
+        if not mm.stood_down:
+            mm.stand_down()
+            self.statustext(f"Motor monitor off: frame differs, hover {hover:.2f}",
                             mavlink2.MAV_SEVERITY_WARNING)
+        text = self.controllers.stand_down(f"hover {hover:.2f} not {configured:.2f}")
+        if text:
+            self.statustext(text, mavlink2.MAV_SEVERITY_WARNING)
 
     def _attitude_override(self, target) -> None:
         """SET_ATTITUDE_TARGET in OFFBOARD: the attitude stage flies it (thrust as a fraction
@@ -910,20 +932,15 @@ class AutopilotNode:
             self._send_mission_current()
             for link in (self.gcs, self.api):
                 link.queue(standard_modes.current_mode_message(mode))
+            self._report_hover_thrust()
         report = self.controllers.report
         if report is not None and self.time_us >= self._next_controller_report_us:
             self._next_controller_report_us = (self.time_us
                                                + telemetry.CONTROLLER_REPORT_INTERVAL_US)
-            hte = self.hover.status()
-            for name, value in (telemetry.controller_values(report)
-                                + telemetry.hover_thrust_values(hte)):
+            for name, value in telemetry.controller_values(report):
                 msg = telemetry.named_value_float(self.time_us // 1000, name, value)
                 for link in (self.gcs, self.api):
                     link.queue(msg)
-            if self.commander.armed:
-                self.logs.recorder.event(self.time_us, "hover_thrust", "estimate",
-                                         hover_thrust=hte.hover_thrust, variance=hte.variance,
-                                         valid=hte.valid)
         snap = None
         for stream in self.streams:
             if stream.any_due(self.time_us):

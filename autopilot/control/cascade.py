@@ -163,7 +163,9 @@ class CascadedPid:
         if pos_ran:
             self.update_position(state, setpoint, self._pos_dt if self._pos_dt > 0.0 else dt_s,
                                  landed, armed)
-        return self.update_attitude(state, dt_s, landed, armed, pos_ran)
+        st = self.update_attitude(state, dt_s, landed, armed, pos_ran)
+        self.watch_oscillation(dt_s)
+        return st
 
     def update_position(self, state: VehicleState, setpoint: TrajectorySetpoint, dt_s: float,
                         landed: bool = False, armed: bool = True) -> PositionControlStatus:
@@ -204,7 +206,6 @@ class CascadedPid:
                 ast, rst, torque, mst = r
                 st = self._status = CascadeStatus(mst.motor_cmd, armed, landed, pos_ran, pst,
                                                   ast, rst, torque, mst)
-                self._guard(rst, dt_s, hold)
                 return st
             thrust_n = pst.thrust_sp_n
         if ov is None:
@@ -227,10 +228,14 @@ class CascadedPid:
         mst = self.mixer.update(thrust_n, torque, armed)
         st = self._status = CascadeStatus(mst.motor_cmd, armed, landed, pos_ran, pst, ast, rst,
                                           torque, mst)
-        self._guard(rst, dt_s, hold)
         return st
 
-    def _guard(self, rst, dt_s: float, hold: bool) -> None:
-        """The oscillation guard sees every output; its gain scales apply from the next sample."""
-        if self.guard.update(rst.ang_acc_sp_frd_radps2, dt_s, not hold):
+    def watch_oscillation(self, dt_s: float) -> None:
+        """The oscillation guard sees the last sample's rate output (every sample: a loop
+        ringing at the sample rate aliases to nothing at half of it); its gain scales apply
+        from the next sample. Off the answer's path: the node calls it once the motor
+        commands are out; ``update`` calls it itself."""
+        st = self._status
+        if st is not None and self.guard.update(st.rate.ang_acc_sp_frd_radps2, dt_s,
+                                                st.armed and not st.landed):
             self.rate.set_gain_scale(self.guard.scales)

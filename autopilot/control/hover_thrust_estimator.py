@@ -177,13 +177,12 @@ class HoverThrustEstimator:
             self._valid_timer_s = None
             return
         try:
-            vx, vy, vz = (float(v) for v in vel_ned_mps)
-            dt = float(dt_s)
-            thrust = float(thrust_frac)
-            acc = float(acc_up_mps2)
+            vx, vy, vz = vel_ned_mps
+            dt, thrust, acc = dt_s + 0.0, thrust_frac + 0.0, acc_up_mps2 + 0.0
+            # one test for all six (a sum of finite floats is finite; inf − inf is NaN)
+            if not _isfinite(dt + thrust + acc + vx + vy + vz):
+                return
         except (TypeError, ValueError):
-            return
-        if not all(_isfinite(x) for x in (dt, thrust, acc, vx, vy, vz)):
             return
         if not (0.0 < dt < 1.0) or not (0.0 <= thrust <= 1.0):
             return
@@ -238,6 +237,15 @@ class HoverThrustEstimator:
             self._valid_timer_s += dt
         if self._valid_timer_s is not None and self._valid_timer_s >= VALID_HOLD_S - 1e-9:
             self._valid = True
+
+    @property
+    def hover_thrust(self) -> float:
+        """The estimate (status() without building it: the flight stack asks every loop)."""
+        return self._h
+
+    @property
+    def valid(self) -> bool:
+        return self._valid
 
     def status(self) -> HoverThrustEstimatorStatus:
         return HoverThrustEstimatorStatus(

@@ -69,6 +69,7 @@ class OscillationGuard:
         self._scale = [1.0, 1.0, 1.0]
         self._ceiling = [1.0, 1.0, 1.0]
         self._ringing = [False, False, False]
+        self._dt_s = 0.0
         self.scales = (1.0, 1.0, 1.0)
 
     def status(self) -> OscillationGuardStatus:
@@ -77,25 +78,34 @@ class OscillationGuard:
     def update(self, out_frd_radps2, dt_s: float, in_air: bool) -> bool:
         """One sample of the rate loop's output; True if ``scales`` changed."""
         p = self.params
-        if not in_air or not (dt_s > 0.0) or p.amp_frac <= 0.0 or self.frozen:
+        if not in_air or self.frozen or not dt_s > 0.0 or p.amp_frac <= 0.0:
             return False
-        a_lp = dt_s / (dt_s + 1.0 / (2.0 * math.pi * HF_CUTOFF_HZ))
-        a_amp = dt_s / (dt_s + AMP_TAU_S)
-        changed = False
-        for i in range(3):
+        if dt_s != self._dt_s:     # the filters' coefficients, once per sample interval
+            self._dt_s = dt_s
+            self._a_lp = dt_s / (dt_s + 1.0 / (2.0 * math.pi * HF_CUTOFF_HZ))
+            self._a_amp = dt_s / (dt_s + AMP_TAU_S)
+        a_lp, a_amp, lp, amp = self._a_lp, self._a_amp, self._lp, self._amp
+        busy = False
+        for i in (0, 1, 2):
             o = out_frd_radps2[i]
-            if not math.isfinite(o):
+            if o - o != 0.0:          # NaN or inf
                 continue
-            self._lp[i] += a_lp * (o - self._lp[i])
-            self._amp[i] += a_amp * (abs(o - self._lp[i]) - self._amp[i])
+            lp[i] += a_lp * (o - lp[i])
+            amp[i] += a_amp * (abs(o - lp[i]) - amp[i])
+            if (amp[i] > 0.25 * p.amp_frac * self._max[i] or self._ringing[i]
+                    or self._scale[i] < self._ceiling[i]):
+                busy = True
+        if not busy:                  # all quiet at full (or ceiling) gain: nothing to move
+            return False
+        for i in (0, 1, 2):
             limit = p.amp_frac * self._max[i]
             s = self._scale[i]
-            if self._amp[i] > limit:
+            if amp[i] > limit:
                 if not self._ringing[i]:
                     self._ringing[i] = True
                     self._ceiling[i] = max(p.min_scale, min(self._ceiling[i], CEILING * s))
                 s = max(p.min_scale, s * (1.0 - min(0.5, p.drop_per_s * dt_s)))
-            elif self._amp[i] < 0.25 * limit:
+            elif amp[i] < 0.25 * limit:
                 self._ringing[i] = False
                 top = self._ceiling[i]
                 if s < top:
@@ -105,8 +115,8 @@ class OscillationGuard:
                           for s, q in zip(self._scale, self.scales))
         if quantised != self.scales:
             self.scales = quantised
-            changed = True
-        return changed
+            return True
+        return False
 
 
 def max_angular_acceleration_radps2(airframe: Airframe) -> tuple[float, float, float]:
