@@ -15,9 +15,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from autopilot.control.position_control import PositionControlParams
 from autopilot.vehicle_params import LandDetectorParams
 
-THR_MIN_DEFAULT = 0.12    # MPC_THR_MIN's default
+THR_MIN_DEFAULT = PositionControlParams().thr_min    # MPC_THR_MIN's default, one declaration
 
 
 @dataclass(frozen=True)
