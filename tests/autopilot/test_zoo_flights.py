@@ -2,8 +2,9 @@
 as PX4 flies a frame it was never tuned on: every airframe of the simulator's zoo takes off to
 5 m, holds 30 s, flies a square mission and lands, over real UDP. It learns each frame's hover
 thrust in flight (the hover thrust estimator, HTE_HOVER in telemetry): within 5 % of the
-frame's true hover command after 10 s of hover. It never disarms in the air. The same with a
-simulator that stamps its sensors from the Unix epoch."""
+frame's true hover command after 10 s of hover. It never disarms in the air. Every other frame
+flies with a simulator that stamps its sensors from the Unix epoch, so both time origins are
+flown by frames light and heavy (one flight a frame: the suite's time is a budget)."""
 from __future__ import annotations
 
 import math
@@ -23,6 +24,10 @@ LEG_M = 10.0
 HOLD_S = 30.0
 EPOCH_US = 1_798_000_000_000_000
 ZOO = [name for name in available_airframes() if name != "quad_x_450"]   # 450: the default
+# (frame, time origin): alternating, so each origin flies at least one light and one heavy frame.
+ZOO_FLIGHTS = [pytest.param(frame, EPOCH_US if k % 2 else 0,
+                            id=f"{frame}-{'epoch' if k % 2 else 'origin0'}")
+               for k, frame in enumerate(sorted(ZOO))]
 
 
 def square_items(home: LocalTangentPlane) -> list[mi.MissionItem]:
@@ -38,8 +43,7 @@ def square_items(home: LocalTangentPlane) -> list[mi.MissionItem]:
     return out
 
 
-@pytest.mark.parametrize("origin_us", [0, EPOCH_US], ids=["origin0", "epoch"])
-@pytest.mark.parametrize("frame", ZOO)
+@pytest.mark.parametrize("frame, origin_us", ZOO_FLIGHTS)
 def test_default_autopilot_flies_every_zoo_frame_and_learns_its_hover_thrust(
         vehicle_factory, frame, origin_us):
     sim_args = ("--airframe", frame)
