@@ -30,7 +30,7 @@ PYTEST_WORKERS ?= auto
 
 test: bytecode
 	@$(BIN)/python bench/host_line.py
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 # The seeds' experiments as SITL flights: experiments_out/report.md and its PNGs.
 # EXPERIMENTS_ARGS=--quick for the short version, --only seed002 for one seed.

@@ -13,11 +13,42 @@ import pytest
 
 from quadsitl.lifetime import child_env
 from quadsitl.ports import claim_instance, held_instances, release_instance
+from tests import longest_first
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def pytest_addoption(parser):
+    parser.addoption("--record-file-seconds", metavar="PATH", default=None,
+                     help="write every test file's total time here (tests/longest_first.py)")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Longest files first, for the workers (tests/longest_first.py)."""
+    items[:] = longest_first.order(items, longest_first.load_table())
+
+
+_file_seconds: list = []   # the run's FileSeconds where asked for (in the controller only)
+
+
+def pytest_runtest_logreport(report):
+    for recorder in _file_seconds:
+        recorder.add(report)
+
+
+def pytest_sessionfinish(session):
+    for recorder in _file_seconds:
+        recorder.write()
+
+
 def pytest_configure(config):
+    path = config.getoption("--record-file-seconds")
+    if path and not hasattr(config, "workerinput"):
+        _file_seconds.append(longest_first.FileSeconds(path))
+    _pin_worker()
+
+
+def _pin_worker():
     """Under pytest-xdist, with no more workers than CPUs, each worker and every process it
     starts keep to a CPU of their own. A vehicle whose two processes see several CPUs
     busy-polls the lockstep link (autopilot/node.py, simulator/node.py ``spin_s``); two such
