@@ -247,7 +247,11 @@ def relay_flight(loop: Loop, conditions: dict, instance=None) -> dict:
     t, y = t[sel], y[sel]
     if len(t) < 50:
         raise FlightError(f"{len(t)} samples of {r.signal} in the relay's record")
-    osc = detect_oscillation(t, y, noise_floor=loop.excitation.noise_floor)
+    # A relay's cycle is bounded by the relay itself: its envelope is judged over the whole
+    # record, not over the first ten half-cycles a probe's growth is fitted on (over ten, the
+    # sensor noise alone spread ρ over 0.93–1.07 in six z flights, and once past 1 + tol).
+    osc = detect_oscillation(t, y, noise_floor=loop.excitation.noise_floor,
+                             fit_half_cycles=len(t))
     a, b = np.polyfit(t - t[0], y, 1)
     amp = math.sqrt(2.0) * float(np.std(y - (a * (t - t[0]) + b)))   # of a sinusoid
     ku = 4.0 * r.amplitude / (math.pi * amp) if amp > 0 else math.nan
