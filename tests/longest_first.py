@@ -28,6 +28,8 @@ def load_table(path: str = TABLE) -> dict[str, float]:
             table = json.load(f)
     except (OSError, ValueError):
         return {}
+    if not isinstance(table, dict):
+        return {}
     return {str(k): float(v) for k, v in table.items() if isinstance(v, (int, float))}
 
 
@@ -44,15 +46,15 @@ def guess_s(item) -> float:
 
 def order(items: list, table: dict[str, float]) -> list:
     """``items`` regrouped by file, the longest file first; within a file, as collected."""
-    length: dict[str, float] = defaultdict(float)
+    guessed: dict[str, float] = defaultdict(float)
     for item in items:
+        guessed[file_of(item.nodeid)] += guess_s(item)
+
+    def rank(item):
         f = file_of(item.nodeid)
-        if f not in table:
-            length[f] += guess_s(item)
-    rank = {f: table.get(f, length[f]) for f in {file_of(i.nodeid) for i in items}}
-    position = {id(item): k for k, item in enumerate(items)}
-    return sorted(items, key=lambda i: (-rank[file_of(i.nodeid)], file_of(i.nodeid),
-                                        position[id(i)]))
+        return -table.get(f, guessed[f]), f
+
+    return sorted(items, key=rank)       # stable: a file's tests keep their order
 
 
 class FileSeconds:

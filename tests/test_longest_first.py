@@ -61,3 +61,5 @@ def test_a_missing_or_broken_table_orders_by_markers_alone(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     assert load_table(str(bad)) == {}
+    bad.write_text("[1, 2]")                       # JSON, but not a table
+    assert load_table(str(bad)) == {}
