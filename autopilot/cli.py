@@ -117,8 +117,8 @@ def main(argv: list[str] | None = None) -> int:
               f"mean {c['mean']:.0f} us; answer p50 {a['p50']:.0f} us, p99 {a['p99']:.0f} us",
               flush=True)
         if node.ticks:
-            title = (f"autopilot: timing budget, QS_CTRL {node.controllers.selected} at exit, "
-                     f"{node.ticks} sensor ticks")
+            title = (f"autopilot: timing budget, QS_CTRL {node.stack.controllers.selected} "
+                     f"at exit, {node.ticks} sensor ticks")
             # One write, newline included: a process sharing the output file (the simulator,
             # stopped at the same moment) cannot land inside the table's last line.
             print(format_budget_table(node.timing_rows(), title) + "\n", end="", flush=True)

@@ -92,7 +92,7 @@ class CommandHandler:
             except (ValueError, OverflowError) as exc:
                 out = Outcome(Result.DENIED, f"Command {m.command} rejected: {exc}")
         self._recent[key] = (now, tuple(p), int(out.result))
-        for text in n.commander.take_events():
+        for text in n.stack.commander.take_events():
             n.statustext(text)
         if out.result != Result.ACCEPTED and out.reason:
             n.statustext(out.reason, mavlink2.MAV_SEVERITY_WARNING)
@@ -116,13 +116,13 @@ class CommandHandler:
 
     # ---- flight --------------------------------------------------------------------------
     def _arm_disarm(self, m, p, link) -> Outcome:
-        n = self.node
+        n = self.node.stack
         landed = n.land_detector.landed
         force = p[1] == FORCE_MAGIC
         if p[0] == 1.0:
             if self._cal is not None:
                 return Outcome(Result.TEMPORARILY_REJECTED, "Arming denied: calibrating")
-            n.refresh_health()   # decide on now, not on the last 10 Hz health update
+            n.update_health()   # decide on now, not on the last 10 Hz health update
             out = n.commander.arm(landed, force)
             if out.result == Result.ACCEPTED:
                 n.set_home_here()
@@ -135,16 +135,16 @@ class CommandHandler:
         # The spec: param1 > 0.5 terminates; anything else is no request at all.
         if not p[0] > 0.5:
             return Outcome(Result.ACCEPTED)
-        return self.node.terminate_flight()
+        return self.node.stack.terminate_flight()
 
     def _nav_takeoff(self, m, p, link) -> Outcome:
-        return self.node.takeoff(p[6])
+        return self.node.stack.takeoff(p[6])
 
     def _nav_land(self, m, p, link) -> Outcome:
         return self._mode(FlightMode.LAND)
 
     def _mode(self, mode: FlightMode) -> Outcome:
-        return self.node.switch_mode(mode)
+        return self.node.stack.switch_mode(mode)
 
     def _do_set_mode(self, m, p, link) -> Outcome:
         if not int(p[0]) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -153,7 +153,7 @@ class CommandHandler:
         if mode is None:
             return Outcome(Result.DENIED, f"Unknown mode {int(p[1])}/{int(p[2])}")
         if mode == FlightMode.TAKEOFF:
-            return self.node.takeoff(float("nan"))
+            return self.node.stack.takeoff(float("nan"))
         return self._mode(mode)
 
     def _do_set_standard_mode(self, m, p, link) -> Outcome:
@@ -161,18 +161,18 @@ class CommandHandler:
         if mode is None:
             return Outcome(Result.UNSUPPORTED, f"Standard mode {int(p[0])} not available")
         if mode == FlightMode.TAKEOFF:
-            return self.node.takeoff(float("nan"))
+            return self.node.stack.takeoff(float("nan"))
         return self._mode(mode)
 
     def _mission_start(self, m, p, link) -> Outcome:
-        return self.node.switch_mode(FlightMode.MISSION, first_item=int(p[0]))
+        return self.node.stack.switch_mode(FlightMode.MISSION, first_item=int(p[0]))
 
     def _do_set_mission_current(self, m, p, link) -> Outcome:
         # param1: the item (−1: keep it), param2 = 1: reset the mission (its jump counters).
         return self.node.set_mission_current(int(p[0]), reset=p[1] == 1.0)
 
     def _do_reposition(self, m, p, link, frame) -> Outcome:
-        n = self.node
+        n = self.node.stack
         if not n.commander.armed or n.land_detector.landed:
             return Outcome(Result.TEMPORARILY_REJECTED, "Reposition denied: not flying")
         if n.ltp is None or n.home is None:
@@ -201,14 +201,14 @@ class CommandHandler:
         speed = p[1]
         if not math.isfinite(speed) or speed == 0 or speed < -2:
             return Outcome(Result.DENIED, "Change speed: bad speed")
-        n = self.node
+        n = self.node.stack
         value = n.store.nav.cruise_speed_mps if speed < 0 else speed
         if n.navigator.mission is not None:
             n.navigator.mission.cruise_mps = value
         return Outcome(Result.ACCEPTED)
 
     def _do_set_home(self, m, p, link) -> Outcome:
-        n = self.node
+        n = self.node.stack
         if p[0] == 1.0:
             return Outcome(Result.ACCEPTED) if n.set_home_here() else \
                 Outcome(Result.TEMPORARILY_REJECTED, "Set home: no position yet")
@@ -246,7 +246,7 @@ class CommandHandler:
             return Outcome(Result.ACCEPTED, follow_up=tuple(msgs))
         if msg_id == MAVLINK_MSG_ID_CURRENT_MODE:
             return Outcome(Result.ACCEPTED, follow_up=(
-                standard_modes.current_mode_message(self.node.commander.mode),))
+                standard_modes.current_mode_message(self.node.stack.commander.mode),))
         if msg_id == PROTOCOL_VERSION.msg_id:
             return self._protocol_version()
         msg = self.node.one_off_message(msg_id)
@@ -276,7 +276,7 @@ class CommandHandler:
         """Gyro (param1 = 1) runs for seconds: COMMAND_ACK IN_PROGRESS now and as it goes
         (progress %), then the final result, with PX4's "[cal]" texts for QGroundControl.
         All parameters 0 cancels a running one (PX4)."""
-        n = self.node
+        n = self.node.stack
         if all(v == 0 for v in p):
             if self._cal is None:
                 return Outcome(Result.ACCEPTED)
@@ -339,7 +339,7 @@ class CommandHandler:
     # ---- storage -------------------------------------------------------------------------
     def _preflight_storage(self, m, p, link) -> Outcome:
         n = self.node
-        if n.commander.armed:
+        if n.stack.commander.armed:
             return Outcome(Result.TEMPORARILY_REJECTED, "Storage denied: armed")
         action = int(p[0])
         if action == 0:
@@ -354,7 +354,7 @@ class CommandHandler:
         n = self.node
         if int(p[0]) == 0:
             return Outcome(Result.ACCEPTED)  # "do nothing for the autopilot"
-        if n.commander.armed:
+        if n.stack.commander.armed:
             return Outcome(Result.TEMPORARILY_REJECTED, "Reboot denied: armed")
         if int(p[0]) in (1, 3):
             n.reboot_requested = True

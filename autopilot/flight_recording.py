@@ -79,7 +79,7 @@ class FlightRecording:
                                      queue_max=self.queue_max)
             self.enabled = True
             self._tap_links()
-            items = getattr(self.node, "mission_items", None)
+            items = self.node.stack.mission_items
             if items:   # a stored mission, given to the NullRecorder at start-up
                 self.recorder.mission_plan(self.node.time_us, items, None)
         return live.port
@@ -88,13 +88,13 @@ class FlightRecording:
     def tick(self) -> None:
         if not self.enabled:
             return
-        n = self.node
-        armed = n.commander.armed
-        r = n.controllers.report
+        n, s = self.node, self.node.stack
+        armed = s.commander.armed
+        r = s.controllers.report
         solve = r.solve_time_s if r is not None and r.solve_time_s == r.solve_time_s else None
-        self.recorder.tick(n.time_us, n.ekf.output(), n._setpoint, n._cascade_status,
-                           n.motor_cmd if armed else (0.0,) * 4, n.commander.mode, armed,
-                           n._landed, controller=r.flying if r is not None else "pid",
+        self.recorder.tick(s.time_us, s.ekf.output(), s.setpoint, s.cascade_status,
+                           s.motor_cmd if armed else (0.0,) * 4, s.commander.mode, armed,
+                           s.landed, controller=r.flying if r is not None else "pid",
                            branch=r.branches if r is not None else "", solve_s=solve,
                            cycle_s=n.cycle_perf.samples[-1] if n.cycle_perf.samples else None)
 

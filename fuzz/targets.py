@@ -132,12 +132,12 @@ class VehicleTarget:
         ap = self.ap
         for _ in range(250 * 60):
             self.tick()
-            if ap.commander.health.prearm_failure() == "" and ap.ltp is not None:
+            if ap.stack.commander.health.prearm_failure() == "" and ap.stack.ltp is not None:
                 break
         ap.store.set("MIS_TAKEOFF_ALT", 3.0)
-        assert ap.commander.arm(ap.land_detector.landed).result == 0
-        ap.set_home_here()
-        assert ap.takeoff(float("nan")).result == 0
+        assert ap.stack.commander.arm(ap.stack.land_detector.landed).result == 0
+        ap.stack.set_home_here()
+        assert ap.stack.takeoff(float("nan")).result == 0
         for _ in range(250 * 8):
             self.tick()
 
@@ -149,14 +149,14 @@ class VehicleTarget:
         out: list = []
         self.link.decode_into(data, out)
         for m in out:
-            self.ap._dispatch_gcs(self.link, m)
+            self.ap.gcs_messages.dispatch(self.link, m)
         if self.ap.reboot_requested:
             self.ap._soft_reboot()
         for _ in range(TICKS_PER_MESSAGE):
             self.tick()
         self.ap.gcs._pending.clear()   # nobody listens: keep the queue from growing
         self.ap.api._pending.clear()
-        cmd = self.ap._cmd_in_force
+        cmd = self.ap.stack.cmd_in_force
         if not all(math.isfinite(c) and 0.0 <= c <= 1.0 for c in cmd):
             raise AssertionError(f"motor commands {cmd} after {msg}")
 

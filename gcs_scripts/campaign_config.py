@@ -60,7 +60,6 @@ import math
 import os
 import tomllib
 from dataclasses import dataclass, field
-from unittest import mock
 
 import numpy as np
 
@@ -174,44 +173,10 @@ def _check_sim_param(name: str, value, where: str) -> float:
         raise CampaignError(f"{where}: {exc}") from None
 
 
-class _StoreBuilt(Exception):
-    def __init__(self, store):
-        super().__init__("parameter store built")
-        self.store = store
-
-
 def autopilot_param_store(airframe: str):
-    """The autopilot's own parameter store (names, bounds, airframe-derived defaults), built
-    by the real AutopilotNode constructor, stopped when it has it — and before any socket:
-    opening one is stopped too, and then this says the constructor changed."""
-    from contextlib import ExitStack
-
-    import autopilot.node as node
-
-    def built(store, *_):
-        raise _StoreBuilt(store)
-
-    class SocketFirst:      # stands in for the socket openers: any use is an error
-        def _fail(self, *_, **__):
-            raise RuntimeError("autopilot.node.AutopilotNode opens a socket before its "
-                               "ParamProtocol: gcs_scripts.campaign_config needs updating")
-
-        __call__ = _fail
-
-        def __getattr__(self, name):
-            return self._fail
-
-    with ExitStack() as stack:
-        stack.enter_context(mock.patch.object(node, "ParamProtocol", side_effect=built))
-        for opener in ("MavlinkUdp", "MavlinkHil"):
-            if hasattr(node, opener):
-                stack.enter_context(mock.patch.object(node, opener, SocketFirst()))
-        try:
-            node.AutopilotNode(node.ApConfig(airframe=airframe, params={}))
-        except _StoreBuilt as done:
-            return done.store
-    raise RuntimeError("autopilot.node.AutopilotNode built no ParamProtocol: "
-                       "gcs_scripts.campaign_config needs updating")
+    """The autopilot's own parameter store (names, bounds, airframe-derived defaults)."""
+    from autopilot.flight.param_table import default_param_store
+    return default_param_store(airframe)
 
 
 def _check_ap_params(names_values: list[tuple[str, object, str]], airframe: str) -> None:

@@ -39,16 +39,16 @@ class LockstepPair:
     def arm_and_take_off(self, altitude_m: float) -> None:
         ap = self.ap
         ap.store.set("MIS_TAKEOFF_ALT", altitude_m)
-        assert ap.commander.arm(ap.land_detector.landed).result == 0
-        ap.set_home_here()
-        assert ap.takeoff(float("nan")).result == 0
+        assert ap.stack.commander.arm(ap.stack.land_detector.landed).result == 0
+        ap.stack.set_home_here()
+        assert ap.stack.takeoff(float("nan")).result == 0
 
     # ---- truth in the autopilot's frames -----------------------------------------------
     def truth_in_autopilot_frame(self) -> np.ndarray:
         """True centre-of-mass position in the autopilot's local NED frame (its origin)."""
         x = self.sim.stepper.x
         lat, lon, alt = self.sim.ltp.geodetic_from_ned(*x[0:3])
-        return np.array(self.ap.ltp.ned_from_geodetic(lat, lon, alt))
+        return np.array(self.ap.stack.ltp.ned_from_geodetic(lat, lon, alt))
 
     def true_height_change_m(self) -> float:
         """How far the centre of mass is above where it rested at start (the EKF's z = 0)."""
@@ -56,5 +56,6 @@ class LockstepPair:
 
     def attitude_error_rad(self) -> np.ndarray:
         """Rotation vector from the true attitude to the estimate."""
-        dq = quat_multiply(quat_conjugate(self.sim.stepper.x[6:10]), self.ap.ekf.output().q_wxyz)
+        dq = quat_multiply(quat_conjugate(self.sim.stepper.x[6:10]),
+                           self.ap.stack.ekf.output().q_wxyz)
         return rotvec_from_quat(dq)

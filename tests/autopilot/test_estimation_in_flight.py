@@ -48,7 +48,7 @@ def test_sixty_second_hover_estimate_beats_gps_and_holds_height_and_attitude(pai
     horizontal, vertical, attitude = [], [], []
 
     def sample():
-        est = p.ap.ekf.output()
+        est = p.ap.stack.ekf.output()
         truth = p.truth_in_autopilot_frame()
         horizontal.append(math.hypot(est.pos_ned_m[0] - truth[0], est.pos_ned_m[1] - truth[1]))
         vertical.append(-est.pos_ned_m[2] - p.true_height_change_m())
@@ -70,10 +70,10 @@ def test_estimate_recovers_from_a_thirty_degree_attitude_error_within_ten_second
     p.run(10.0)
     p.arm_and_take_off(5.0)
     p.run(15.0)
-    est = p.ap.ekf.output()
+    est = p.ap.stack.ekf.output()
     error = {"roll": (0.5236, 0, 0), "pitch": (0, 0.5236, 0), "yaw": (0, 0, 0.5236)}[axis]
     q_wrong = quat_multiply(quat_from_euler(*error), p.sim.stepper.x[6:10])
-    p.ap.ekf.reset(q_wxyz=q_wrong, pos_ned_m=est.pos_ned_m, vel_ned_mps=est.vel_ned_mps,
+    p.ap.stack.ekf.reset(q_wxyz=q_wrong, pos_ned_m=est.pos_ned_m, vel_ned_mps=est.vel_ned_mps,
                    att_std_rad=0.5236)
     assert math.degrees(np.linalg.norm(p.attitude_error_rad())) == pytest.approx(30, abs=1.5)
     errors = []
@@ -88,9 +88,9 @@ def test_the_filter_step_and_the_outer_loop_share_no_tick_and_the_filter_keeps_u
     p = pair_factory()
     p.run(12.0)                      # aligned and converged
     p.arm_and_take_off(5.0)
-    ap, ekf = p.ap, p.ap.ekf
+    stack, ekf = p.ap.stack, p.ap.stack.ekf
     steps, outer, both = [0], [0], [0]
-    step, loop = ekf._ekf_step, ap._outer_loop
+    step, loop = ekf._ekf_step, stack._outer_loop
 
     def counted_step(*a):
         steps[0] += 1
@@ -102,7 +102,7 @@ def test_the_filter_step_and_the_outer_loop_share_no_tick_and_the_filter_keeps_u
         ran_this_tick.append("outer")
         return loop(*a)
 
-    ekf._ekf_step, ap._outer_loop = counted_step, counted_loop
+    ekf._ekf_step, stack._outer_loop = counted_step, counted_loop
     ran_this_tick: list[str] = []
 
     def each():

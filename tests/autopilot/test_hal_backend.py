@@ -15,7 +15,8 @@ import pytest
 from autopilot.estimator import MagSample
 from autopilot.hal import BaroReading, BatteryReading, GnssFix, Hal, ImuFrame
 from autopilot.modes import FlightMode
-from autopilot.node import IDLE_COMMAND, ApConfig, AutopilotNode
+from autopilot.flight.stack import IDLE_COMMAND
+from autopilot.node import ApConfig, AutopilotNode
 from quadsitl.earth import earth_field_ned_gauss
 from tests.conftest import free_instance
 
@@ -92,17 +93,17 @@ def test_the_stack_aligns_arms_and_commands_motors_on_a_non_mavlink_backend(node
     for k in range(250 * 20):
         hal.queue_tick(k)
         node._receive_sensors()
-    h = node.commander.health
+    h = node.stack.commander.health
     assert (h.gyro_ok, h.accel_ok, h.mag_ok, h.baro_ok, h.gps_ok) == (True,) * 5
-    assert h.estimator_ok and h.position_ok and node.home is not None
-    assert node._battery == (16.0, 1.0, 90)
-    assert node.commander.arm(node.land_detector.landed).result == 0
+    assert h.estimator_ok and h.position_ok and node.stack.home is not None
+    assert node.stack.battery == (16.0, 1.0, 90)
+    assert node.stack.commander.arm(node.stack.land_detector.landed).result == 0
     for k in range(250 * 20, 250 * 21):
         hal.queue_tick(k)
         node._receive_sensors()
     assert hal.written[-1][1:] == ((IDLE_COMMAND,) * 4, True)   # armed on the ground: idle
-    assert node.takeoff(math.nan).result == 0
-    assert node.commander.mode == FlightMode.TAKEOFF
+    assert node.stack.takeoff(math.nan).result == 0
+    assert node.stack.commander.mode == FlightMode.TAKEOFF
     for k in range(250 * 21, 250 * 22):
         hal.queue_tick(k)
         node._receive_sensors()
