@@ -23,13 +23,15 @@ sitl: bytecode
 	$(BIN)/quadsitl run $(ARGS)
 
 # First a line saying how fast this host is (bench/host_line.py: hosts of one kind differ
-# several-fold), then the suite on every core, a test file to a worker (pytest-xdist): many
-# tests wait on wall time, and vehicles lease their ports, so workers never share one.
-# PYTEST_WORKERS=0 runs it in one process.
+# several-fold), then ruff ([tool.ruff] in pyproject.toml: a lint finding fails the target in
+# a second, before minutes of flights), then the suite on every core, a test file to a worker
+# (pytest-xdist): many tests wait on wall time, and vehicles lease their ports, so workers
+# never share one. PYTEST_WORKERS=0 runs it in one process.
 PYTEST_WORKERS ?= auto
 
 test: bytecode
 	@$(BIN)/python bench/host_line.py
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
 # The seeds' experiments as SITL flights: experiments_out/report.md and its PNGs.

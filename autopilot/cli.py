@@ -57,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs-bind", default="127.0.0.1",
                    help="address the GCS and API links bind (default 127.0.0.1)")
     p.add_argument("--gcs-remote", type=parse_hostport, default=("127.0.0.1", 14550),
-                   metavar="HOST:PORT", help="where the GCS link sends first (default 127.0.0.1:14550)")
+                   metavar="HOST:PORT",
+                   help="where the GCS link sends first (default 127.0.0.1:14550)")
     p.add_argument("--api-remote", type=parse_hostport, default=None, metavar="HOST:PORT",
                    help="where the API/offboard link sends first (default 127.0.0.1:14540+I)")
     p.add_argument("--param", type=parse_param, action="append", default=[], metavar="NAME=VALUE",

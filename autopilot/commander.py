@@ -110,7 +110,8 @@ class Commander:
         self._event("Armed by external command")
         return Outcome(Result.ACCEPTED)
 
-    def disarm(self, landed: bool, force: bool = False, reason: str = "external command") -> Outcome:
+    def disarm(self, landed: bool, force: bool = False,
+               reason: str = "external command") -> Outcome:
         if not self.armed:
             return Outcome(Result.ACCEPTED)
         if not landed and not force:

@@ -21,10 +21,11 @@ Items: NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH (asks the node 
 NAV_LOITER_TIME, NAV_LOITER_UNLIM (holds until the operator moves on: MISSION_SET_CURRENT or
 a mode change), NAV_LOITER_TURNS (autopilot/orbit.py; joined from a stop at the nearest point
 of its circle), NAV_DELAY, CONDITION_DELAY (hold for param1 s; NAV_DELAY's time-of-day form,
-param1 = −1, needs a UTC clock this vehicle has not got and does not wait), CONDITION_YAW (hold and turn), DO_CHANGE_SPEED, DO_JUMP (param2 repeats, −1 for
-ever), DO_SET_HOME (``home_request`` for the node). A mission started on the ground climbs
-straight up first when it does not begin with NAV_TAKEOFF. Resume: ``start`` at the item the
-executor was flying continues it (hold time left, turns flown, jump counts kept).
+param1 = −1, needs a UTC clock this vehicle has not got and does not wait), CONDITION_YAW
+(hold and turn), DO_CHANGE_SPEED, DO_JUMP (param2 repeats, −1 for ever), DO_SET_HOME
+(``home_request`` for the node). A mission started on the ground climbs straight up first when
+it does not begin with NAV_TAKEOFF. Resume: ``start`` at the item the executor was flying
+continues it (hold time left, turns flown, jump counts kept).
 """
 from __future__ import annotations
 

@@ -22,6 +22,9 @@ from autopilot.offboard import (OffboardLimits, OffboardMonitor, OffboardParams,
                                 decode_attitude_target, decode_global_int, decode_local_ned,
                                 offboard_entry_refusal, offboard_loss_action)
 
+# EXTERNAL_MODES is re-exported: the node takes it from here with the rest of this module.
+__all__ = ["EXTERNAL_MODES", "Failsafe", "PilotInputs", "climbing"]
+
 _LABELS = {FlightMode.OFFBOARD: "Offboard", FlightMode.POSCTL: "Position",
            FlightMode.ALTCTL: "Altitude"}
 

@@ -53,7 +53,8 @@ class Snapshot:
     battery_a: float
     battery_pct: int
     system_status: int
-    gps: tuple | None = None          # (fix_type, lat_e7, lon_e7, alt_mm, eph, epv, vel_cms, cog_cdeg, sats)
+    # (fix_type, lat_e7, lon_e7, alt_mm, eph, epv, vel_cms, cog_cdeg, sats)
+    gps: tuple | None = None
     pos_sp_ned_m: tuple = (float("nan"),) * 3
     vel_sp_ned_mps: tuple = (float("nan"),) * 3
     acc_sp_ned_mps2: tuple = (float("nan"),) * 3
@@ -62,7 +63,8 @@ class Snapshot:
     rates_sp_frd_radps: tuple = (0.0, 0.0, 0.0)
     thrust_sp_frac: float = 0.0
     motor_cmd: tuple = (0.0, 0.0, 0.0, 0.0)
-    imu: tuple | None = None          # (accel_frd, gyro_frd, mag_frd, abs_pressure_hpa, pressure_alt_m, temp_c)
+    # (accel_frd, gyro_frd, mag_frd, abs_pressure_hpa, pressure_alt_m, temp_c)
+    imu: tuple | None = None
     ekf_flags: int = 0
     ekf_ratios: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)  # vel, pos_h, pos_v, mag, hagl
     pos_std_h_m: float = 0.0

@@ -54,7 +54,8 @@ class CommanderParams:
     disarm_land_s: float = param("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s",
                                  "auto-disarm this long after landing, −1 = never")
     disarm_preflight_s: float = param("COM_DISARM_PRFLT", 10.0, -1.0, 60.0, "s",
-                                      "auto-disarm if armed this long without taking off, −1 = never")
+                                      "auto-disarm if armed this long without taking off, "
+                                      "−1 = never")
     use_ground_truth: int = param("QS_EST_TRUTH", 0, 0, 1, "",
                                   "1 = fly on the simulator's ground truth instead of the EKF",
                                   is_int=True)
@@ -69,9 +70,10 @@ class LandDetectorParams:
     rot_max_radps: float = param("LNDMC_ROT_MAX", 0.35, 0.05, 3.0, "rad/s",
                                  "body rate below which the vehicle may be landed")
     low_thrust_frac: float = param("QS_LND_THR_FRAC", 0.75, 0.1, 0.95, "",
-                                   "thrust below this × hover thrust counts as resting on the ground")
+                                   "thrust below this × hover thrust counts as resting on the "
+                                   "ground")
     low_thrust_level: float = param("LNDMC_LOW_T_THR", 0.3, 0.0, 0.9, "norm",
-                                    "without a descent commanded, thrust below MPC_THR_MIN + this × "
-                                    "(hover − MPC_THR_MIN) counts as ground contact")
+                                    "without a descent commanded, thrust below MPC_THR_MIN + "
+                                    "this × (hover − MPC_THR_MIN) counts as ground contact")
     trigger_s: float = param("LNDMC_TRIG_TIME", 0.7, 0.1, 5.0, "s",
                              "how long the landed conditions must hold")

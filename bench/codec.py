@@ -67,11 +67,13 @@ def codec_costs(n: int = 20_000) -> list[dict]:
                 codec.decode(frame[start + HEADER_LEN:end - 2], frame[start + 4],
                              frame[start + 5], frame[start + 6])
 
+        # Each lambda is timed here, before the loop moves on: the loop variables it reads
+        # (B023) are still this message's.
         out.append({
             "message": name,
-            "encode_pymavlink_us": _best_us(lambda: msg.pack(mav), n),
-            "encode_fast_us": _best_us(lambda: codec.frame(0, 1, 1, *values), n),
-            "decode_pymavlink_us": _best_us(lambda: parser.parse_buffer(frame), n),
+            "encode_pymavlink_us": _best_us(lambda: msg.pack(mav), n),  # noqa: B023
+            "encode_fast_us": _best_us(lambda: codec.frame(0, 1, 1, *values), n),  # noqa: B023
+            "decode_pymavlink_us": _best_us(lambda: parser.parse_buffer(frame), n),  # noqa: B023
             "decode_fast_us": _best_us(fast_decode, n),
         })
     return out

@@ -139,8 +139,8 @@ def fleet_rtf(n: int, window_s: float, pinned: bool = False, alt_m: float = HOVE
         stop_fleet(procs)
     wall = wall1 - wall0
     each = [(b - a) / wall for a, b in zip(sim0, sim1)]
-    return {"count": n, "pinned": pinned, "first_instance": first, "wall_s": wall, "aggregate_rtf": sum(each),
-            "min_rtf": min(each), "max_rtf": max(each)}
+    return {"count": n, "pinned": pinned, "first_instance": first, "wall_s": wall,
+            "aggregate_rtf": sum(each), "min_rtf": min(each), "max_rtf": max(each)}
 
 
 def main() -> None:

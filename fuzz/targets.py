@@ -376,9 +376,9 @@ def _param_files_target() -> Target:
         before = store.values()
         try:
             pf.load_into(store)
-        except ParamError:
+        except ParamError as exc:
             if store.values() != before:
-                raise AssertionError("a refused parameter file changed stored values")
+                raise AssertionError("a refused parameter file changed stored values") from exc
         for name, value in before.items():
             store.set(name, value)
     return Target("param_files", strategy, check, tmp.cleanup)

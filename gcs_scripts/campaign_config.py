@@ -517,7 +517,7 @@ def design_points(camp: Campaign) -> list[tuple[dict, int]]:
     if camp.design == "grid":
         combos = list(itertools.product(*(camp.factors[n] for n in names)))
         k = 0
-        for rep in range(camp.repeats):
+        for _ in range(camp.repeats):
             for combo in combos:
                 out.append((dict(zip(names, combo)), run_seed(camp.seed, k)))
                 k += 1

@@ -68,7 +68,7 @@ def find_steps(fd: FlightData, min_step_m: float = 0.5, min_hold_s: float = 0.5,
     out = []
     for k, axis in enumerate(AXES):
         holds = _holds(sp.v[:, k], sp.t_s, min_hold_s, eps_m)
-        for (a1, b1), (a2, b2) in zip(holds, holds[1:]):
+        for (_, b1), (a2, b2) in zip(holds, holds[1:]):
             start, target = sp.v[b1, k], sp.v[a2, k]
             if abs(target - start) < min_step_m or sp.t_s[a2] - sp.t_s[b1] > max_transition_s:
                 continue

@@ -132,9 +132,10 @@ def download(link: Link, mission_type: int = MISSION_TYPE_MISSION,
     for seq in range(count_msg.count):
         for _ in range(retries + 1):
             mav.mission_request_int_send(sysid, compid, seq, mission_type)
+            # recv is done with the condition when it returns: ``seq`` is this item's (B023).
             m = link.recv({"MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"}, timeout_s,
                           lambda m: not_accepted(m) and (m.get_type() == "MISSION_ACK"
-                                                         or m.seq == seq))
+                                                         or m.seq == seq))  # noqa: B023
             if m is not None:
                 break
         else:

@@ -282,9 +282,10 @@ def tune_search(run: Runner, loop: Loop, centre: PidGains, cond: dict, method: s
     finally:
         bar.close()
     best_cost, best_params = min(evaluated, key=lambda e: e[0])
+    ga_like = ", GA-like settings" if method == "ga" else ""
     return {"optimiser": f"scipy.optimize.differential_evolution ({settings['strategy']}, "
                          f"mutation {settings['mutation']}, recombination "
-                         f"{settings['recombination']}{', GA-like settings' if method == 'ga' else ''})",
+                         f"{settings['recombination']}{ga_like})",
             "box": {k: [round(lo, 6), round(hi, 6)] for k, lo, hi in box},
             "population": population, "generations": generations,
             "evaluations": len(evaluated), "best_cost": best_cost, "params": best_params}
@@ -396,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: error: {exc}\n{PROG}: {len(state)} flights kept in {args.state}; "
               "rerun to continue", file=sys.stderr)
         return EXIT_FAILED
-    summary = {"method": args.method, "loops": [l.name for l in loops], "cost": args.cost,
+    summary = {"method": args.method, "loops": [loop.name for loop in loops], "cost": args.cost,
                "seed": args.seed, "quick": args.quick, "tune_conditions": tune_c,
                "heldout_conditions": held_c, "flown": state.flown, "reused": run.reused,
                "state": args.state, "per_loop": per_loop}

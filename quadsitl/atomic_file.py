@@ -8,7 +8,8 @@ import tempfile
 
 def _temporaries(path: str) -> str:
     directory = os.path.dirname(os.path.abspath(path))
-    return os.path.join(glob.escape(directory), "." + glob.escape(os.path.basename(path)) + ".*.tmp")
+    return os.path.join(glob.escape(directory),
+                        "." + glob.escape(os.path.basename(path)) + ".*.tmp")
 
 
 def remove_leftovers(path: str) -> int:

@@ -190,10 +190,12 @@ def run(args) -> int:
         i = args.instance + k
         procs += start_vehicle(args, i, core=cores[k])
         print(f"vehicle {i}: system id {1 + i}\n"
-              f"  QGroundControl: UDP 14550 (autoconnects; the vehicle sends from 127.0.0.1:{18570 + i})\n"
+              f"  QGroundControl: UDP 14550 (autoconnects; the vehicle sends from "
+              f"127.0.0.1:{18570 + i})\n"
               f"  MAVSDK:         udpin://0.0.0.0:{14540 + i}\n"
               f"  MAVProxy:       mavproxy.py --master=udpin:0.0.0.0:14550\n"
-              f"  faults/wind:    MAVLink params on the simulator's control link 127.0.0.1:{14600 + i}",
+              f"  faults/wind:    MAVLink params on the simulator's control link "
+              f"127.0.0.1:{14600 + i}",
               flush=True)
         port = foxglove_port(args, i)
         if port:

@@ -19,7 +19,8 @@ def parse_triple(text: str) -> tuple[float, float, float]:
     try:
         a, b, c = (float(p) for p in text.split(","))
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}") from exc
+        raise argparse.ArgumentTypeError(
+            f"expected three comma-separated numbers, got {text!r}") from exc
     return a, b, c
 
 

@@ -18,7 +18,8 @@ def parse_speed(text: str) -> float | None:
     try:
         v = float(text)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"speed must be a positive number or 'max', not {text!r}") from exc
+        raise argparse.ArgumentTypeError(
+            f"speed must be a positive number or 'max', not {text!r}") from exc
     if not v > 0:
         raise argparse.ArgumentTypeError("speed must be positive")
     return v
@@ -54,7 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="home position, degrees and metres AMSL (default PX4's Zurich home)")
     p.add_argument("--wind", type=parse_triple, default=None, metavar="N,E,D",
                    help="steady wind towards N, E, D in m/s (sets SIM_WIND_N/E/D)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of all sensor noise (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed of all sensor noise (default 0)")
     p.add_argument("--link", default=None, metavar="udpout:HOST:PORT|udpin:HOST:PORT",
                    help="HIL link: udpout sends first to an autopilot that binds (PX4 style, "
                         "default udpout:127.0.0.1:4560+I); udpin binds and waits")
@@ -65,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None,
                    help="stop after this many simulated seconds (default: run until stopped)")
     p.add_argument("--hil-state-rate", type=float, default=50.0,
-                   help="HIL_STATE_QUATERNION rate in Hz of simulated time, 0 = off (default 50; SET_MESSAGE_INTERVAL changes it)")
+                   help="HIL_STATE_QUATERNION rate in Hz of simulated time, 0 = off "
+                        "(default 50; SET_MESSAGE_INTERVAL changes it)")
     p.add_argument("--interpreted-physics", action="store_true",
                    help="evaluate the dynamics in casadi's SX interpreter instead of compiled C "
                         "(slower; for comparison, or where no C compiler exists: automatic)")

@@ -33,8 +33,10 @@ from quadsitl.compiled_kernel import compile_function
 
 N_STATE = 17
 N_INPUT = 17
-IX_POS, IX_VEL, IX_QUAT, IX_RATE, IX_ROTOR = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
-IU_CMD, IU_WIND, IU_FORCE, IU_TORQUE, IU_EFF = slice(0, 4), slice(4, 7), slice(7, 10), slice(10, 13), slice(13, 17)
+IX_POS, IX_VEL, IX_QUAT, IX_RATE, IX_ROTOR = (slice(0, 3), slice(3, 6), slice(6, 10),
+                                             slice(10, 13), slice(13, 17))
+IU_CMD, IU_WIND, IU_FORCE, IU_TORQUE, IU_EFF = (slice(0, 4), slice(4, 7), slice(7, 10),
+                                               slice(10, 13), slice(13, 17))
 
 
 def _dcm(q):

@@ -73,7 +73,7 @@ class SimConfig:
     sensor_rate_hz: float = 250.0
     physics_rate_hz: float = 1000.0
     compiled_physics: bool = True       # the RK4 step compiled to C (quadsitl.compiled_kernel)
-    hil_state_rate_hz: float = 50.0    # PX4 asks for more with SET_MESSAGE_INTERVAL when it needs it
+    hil_state_rate_hz: float = 50.0    # PX4 asks for more with SET_MESSAGE_INTERVAL if it needs it
     battery_rate_hz: float = 5.0
     duration_s: float | None = None     # stop after this much simulated time
     resend_s: float = 0.2               # wall time before the last HIL_SENSOR is sent again
@@ -232,7 +232,8 @@ class SimulatorNode:
     def _gps_values(self, fix) -> tuple:
         vn, ve, vd = fix.vel_ned_mps
         ground = math.hypot(vn, ve)
-        cog = int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000 if ground > 0.1 else 65535
+        cog = (int(round(math.degrees(math.atan2(ve, vn)) % 360.0 * 100)) % 36000
+               if ground > 0.1 else 65535)
         return (
             self.hil_time_us(self.t_us), fix.fix_type, int(round(fix.lat_deg * 1e7)),
             int(round(fix.lon_deg * 1e7)),

@@ -98,10 +98,14 @@ class EnvironmentParams:
 
 @dataclass(frozen=True)
 class PropulsionParams:
-    motor1_eff: float = param("SIM_MOT1_EFF", 1.0, 0.0, 1.0, "", "fault: motor 1 thrust/torque × this")
-    motor2_eff: float = param("SIM_MOT2_EFF", 1.0, 0.0, 1.0, "", "fault: motor 2 thrust/torque × this")
-    motor3_eff: float = param("SIM_MOT3_EFF", 1.0, 0.0, 1.0, "", "fault: motor 3 thrust/torque × this")
-    motor4_eff: float = param("SIM_MOT4_EFF", 1.0, 0.0, 1.0, "", "fault: motor 4 thrust/torque × this")
+    motor1_eff: float = param("SIM_MOT1_EFF", 1.0, 0.0, 1.0, "",
+                               "fault: motor 1 thrust/torque × this")
+    motor2_eff: float = param("SIM_MOT2_EFF", 1.0, 0.0, 1.0, "",
+                               "fault: motor 2 thrust/torque × this")
+    motor3_eff: float = param("SIM_MOT3_EFF", 1.0, 0.0, 1.0, "",
+                               "fault: motor 3 thrust/torque × this")
+    motor4_eff: float = param("SIM_MOT4_EFF", 1.0, 0.0, 1.0, "",
+                               "fault: motor 4 thrust/torque × this")
 
 
 @dataclass(frozen=True)
@@ -114,7 +118,8 @@ class BatteryParams:
 @dataclass(frozen=True)
 class ReportParams:
     truth_rate_hz: float = param("SIM_TRUTH_RATE", 10.0, 0.0, 250.0, "Hz",
-                                 "ground-truth LOCAL_POSITION_NED rate on the control link, 0 = off")
+                                 "ground-truth LOCAL_POSITION_NED rate on the control link, "
+                                 "0 = off")
 
 
 @dataclass(frozen=True)

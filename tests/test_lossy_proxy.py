@@ -63,9 +63,10 @@ def send_up(proxy: LossyProxy, client, target, n: int) -> list[bytes]:
         for seq in range(start, min(start + BATCH, n)):
             client.sendto(struct.pack("<I", seq) + b"x" * 20, proxy.address)
         sent = min(start + BATCH, n)
-        # Done when the proxy has decided on every datagram and the target holds what it sent.
-        drain(target, got, lambda: proxy.stats.up.received == sent and proxy.held == 0
-              and len(got) == proxy.stats.up.forwarded)
+        # Done when the proxy has decided on every datagram and the target holds what it sent
+        # (drain is done with the condition when it returns: ``sent`` is this batch's, B023).
+        drain(target, got, lambda: proxy.stats.up.received == sent  # noqa: B023
+              and proxy.held == 0 and len(got) == proxy.stats.up.forwarded)
     return [d for d, _ in got]
 
 
@@ -140,7 +141,8 @@ def test_drops_downstream_datagrams_at_the_given_rate(client, target):
             for seq in range(start, min(start + BATCH, N)):
                 target.sendto(struct.pack("<I", seq), upstream)
             sent = min(start + BATCH, N)
-            drain(client, back, lambda: proxy.stats.down.received == sent
+            # drain is done with the condition when it returns: ``sent`` is this batch's (B023).
+            drain(client, back, lambda: proxy.stats.down.received == sent  # noqa: B023
                   and len(back) == proxy.stats.down.forwarded)
         st = proxy.stats.down
     assert proxy.stats.up.dropped == 0

@@ -1,8 +1,9 @@
 """Cost of one cascade update: ``python -m autopilot.control.bench [--n N]``.
 
-Feeds CascadedPid (Python, and with the compiled inner loop) a closed-loop-like stream (hover with noisy estimates, then a 5 m step that
-saturates velocity, tilt and mixer, with NaN samples sprinkled in) and prints per-update
-timings, plus each stage alone. Inputs are prepared in advance so only the controller is timed.
+Feeds CascadedPid (Python, and with the compiled inner loop) a closed-loop-like stream (hover
+with noisy estimates, then a 5 m step that saturates velocity, tilt and mixer, with NaN samples
+sprinkled in) and prints per-update timings, plus each stage alone. Inputs are prepared in
+advance so only the controller is timed.
 """
 from __future__ import annotations
 

@@ -95,8 +95,8 @@ class CascadeGains:
 
 class CascadedPid:
     """``compiled``: run attitude, rate and mixer through the compiled kernel where it applies
-    (inner_loop_kernel; the same results to rounding, ≈ ⅓ of the time); the flight stack does, where a C
-    compiler is found."""
+    (inner_loop_kernel; the same results to rounding, ≈ ⅓ of the time); the flight stack does,
+    where a C compiler is found."""
 
     def __init__(self, airframe: Airframe | None = None, gains: CascadeGains | None = None,
                  compiled: bool = False):

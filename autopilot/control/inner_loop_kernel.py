@@ -40,9 +40,9 @@ N_U = 32
 
 def _p_layout(n: int) -> dict[str, slice]:
     sizes = (("att_gain", 3), ("rate_lim", 3), ("yaw_w", 1), ("kp", 3), ("ki", 3), ("kd", 3),
-             ("kff", 3), ("ilim", 3), ("dgyro_fc", 1), ("inertia", 3), ("t_max", 1), ("inv_t_max", 1),
-             ("airmode", 1), ("col_thr", n), ("col_roll", n), ("col_pitch", n), ("col_yaw", n),
-             ("thresh", 4), ("brow1", n), ("brow2", n), ("brow3", n))
+             ("kff", 3), ("ilim", 3), ("dgyro_fc", 1), ("inertia", 3), ("t_max", 1),
+             ("inv_t_max", 1), ("airmode", 1), ("col_thr", n), ("col_roll", n), ("col_pitch", n),
+             ("col_yaw", n), ("thresh", 4), ("brow1", n), ("brow2", n), ("brow3", n))
     out, i = {}, 0
     for name, k in sizes:
         out[name] = slice(i, i + k)
@@ -58,7 +58,8 @@ def _clamp(v, lo, hi):
 def _attitude(q, qd_raw, yaw_ff, yaw_w, gain, lim):
     """AttitudeControl.update for a usable attitude and setpoint: (ok, rates_sp, err, qd)."""
     n2q = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
-    n2d = qd_raw[0] * qd_raw[0] + qd_raw[1] * qd_raw[1] + qd_raw[2] * qd_raw[2] + qd_raw[3] * qd_raw[3]
+    n2d = (qd_raw[0] * qd_raw[0] + qd_raw[1] * qd_raw[1] + qd_raw[2] * qd_raw[2]
+           + qd_raw[3] * qd_raw[3])
     ok = ca.logic_and(n2q > 1e-12, n2d > 1e-12)
     iq, idd = 1.0 / ca.sqrt(n2q), 1.0 / ca.sqrt(n2d)
     w, x, y, z = q[0] * iq, q[1] * iq, q[2] * iq, q[3] * iq

@@ -15,8 +15,8 @@ desaturation in thrust space with rotor thrust bounds [0, b·ω_max²]:
   collective *down only* until no rotor exceeds its maximum; reduce roll, then pitch, if rotors are
   still out of range; add yaw, reduce yaw (with 15 % headroom above the maximum as PX4), shift
   the collective down again, and (beyond PX4) reduce yaw once more within the true bounds so that
-  the final clip does not cost roll/pitch. Roll/pitch authority therefore beats collective thrust, which
-  beats yaw, and yaw is the first demand to be cut.
+  the final clip does not cost roll/pitch. Roll/pitch authority therefore beats collective
+  thrust, which beats yaw, and yaw is the first demand to be cut.
 - MC_AIRMODE = 1 (roll/pitch airmode): the collective may also be raised to keep roll/pitch.
 
 Rotor thrust → motor command: the inverse of PX4's thrust model with THR_MDL_FAC = f,
@@ -161,7 +161,8 @@ class Mixer:
         """Take the result of an ``update`` computed elsewhere (inner_loop_kernel).
 
         The kernel's commands are sqrt(T / T_max), THR_MDL_FAC = 1; for another factor they are
-        recomputed here from its rotor thrusts, in ``st`` itself (the caller returns that object)."""
+        recomputed here from its rotor thrusts, in ``st`` itself (the caller returns that
+        object)."""
         if not self._quadratic:
             st.motor_cmd = self._commands(st.rotor_thrust_n, 1.0 / self._t_max)
         self._status = st

@@ -125,7 +125,7 @@ class PositionControlStatus:
     failsafe: bool
     dt_ok: bool                   # dt_s finite and > 0 (else no integration / differentiation)
     vel_sp_ned_mps: tuple
-    acc_sp_ned_mps2: tuple        # demanded acceleration after PID, feed-forward and MPC_ACC_HOR_MAX
+    acc_sp_ned_mps2: tuple        # demanded acceleration after PID, feed-forward, MPC_ACC_HOR_MAX
     thrust_sp_ned_n: tuple        # thrust vector after tilt/thrust limits, N
     thrust_sp_n: float            # collective thrust magnitude, N
     q_sp_wxyz: tuple              # attitude setpoint (body FRD → NED)
@@ -400,7 +400,8 @@ class PositionControl:
 
         # -- velocity PID → acceleration setpoint (PX4 _velocityControl) --
         zlim = p.z_vel_i_lim_mps2
-        iz = self._int_z = -zlim if self._int_z < -zlim else (zlim if self._int_z > zlim else self._int_z)
+        iz = self._int_z = (-zlim if self._int_z < -zlim
+                            else (zlim if self._int_z > zlim else self._int_z))
         ix, iy = self._int_x, self._int_y
         ex, ey, ez = vsx - vx, vsy - vy, vsz - vz
         kp, kd = p.xy_vel_p_acc, p.xy_vel_d_acc

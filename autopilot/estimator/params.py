@@ -68,7 +68,7 @@ class EkfParams:
     baro_gate: float = param("EKF2_BARO_GATE", 5.0, 1.0, 100.0, "SD", "baro height gate")
     heading_gate: float = param("EKF2_HDG_GATE", 2.6, 1.0, 100.0, "SD", "magnetic heading gate")
 
-    # --- timing ------------------------------------------------------------------------------------
+    # --- timing ------------------------------------------------------------------------------
     gps_delay_ms: float = param(
         "EKF2_GPS_DELAY", 110.0, 0.0, 300.0, "ms", "GPS sample age when it is delivered")
     baro_delay_ms: float = param(
@@ -105,7 +105,7 @@ class EkfParams:
     req_nsats: int = param("EKF2_REQ_NSATS", 6, 4, 12, "", "fewest satellites to use GPS",
                            is_int=True)
 
-    # --- limits, alignment and convergence ---------------------------------------------------------
+    # --- limits, alignment and convergence ---------------------------------------------------
     accel_bias_lim_mps2: float = param(
         "EKF2_ABL_LIM", 0.4, 0.0, 0.8, "m/s²", "accelerometer bias estimates are clipped to ±this")
     align_time_s: float = param(

@@ -23,7 +23,8 @@ from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem
 M = mavlink2
 MAV_CMD_UNSUPPORTED_PROBE = 31337      # no dialect defines it: every autopilot must NACK it
 PX4, ARDUPILOT = M.MAV_AUTOPILOT_PX4, M.MAV_AUTOPILOT_ARDUPILOTMEGA
-SENSORS = {"gyro": M.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accelerometer": M.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+SENSORS = {"gyro": M.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+           "accelerometer": M.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
            "magnetometer": M.MAV_SYS_STATUS_SENSOR_3D_MAG,
            "barometer": M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
            "GPS": M.MAV_SYS_STATUS_SENSOR_GPS}
@@ -345,7 +346,9 @@ def _test_mission(s: Session) -> list[MissionItem]:
 
 
 def _key(it: MissionItem) -> tuple:
-    f32 = lambda v: struct.unpack("<f", struct.pack("<f", v))[0]  # noqa: E731
+    def f32(v):
+        return struct.unpack("<f", struct.pack("<f", v))[0]
+
     return (it.seq, it.frame, it.command, it.autocontinue, f32(it.param1), f32(it.param2),
             f32(it.param3), f32(it.param4), int(it.x), int(it.y), f32(it.z))
 

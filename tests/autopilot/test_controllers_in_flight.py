@@ -58,7 +58,9 @@ def test_switching_controllers_in_flight_holds_position_without_a_bump(vehicle_f
     for index, name in ((1, "composite"), (2, "nmpc"), (0, "pid")):
         mark = len(v.log)
         assert v.set_int_param("QS_CTRL", index) == index
-        v.wait_message("NAMED_VALUE_FLOAT", lambda m: m.name == "QS_FLY" and m.value == index,
+        # wait_message is done with the condition when it returns: ``index`` is this one's.
+        v.wait_message("NAMED_VALUE_FLOAT",
+                       lambda m: m.name == "QS_FLY" and m.value == index,  # noqa: B023
                        since=mark, timeout_s=20)
         assert f"Controller: {name}" in v.texts
         track = v.fly_for(4.0)

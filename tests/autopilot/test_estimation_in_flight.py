@@ -55,7 +55,10 @@ def test_sixty_second_hover_estimate_beats_gps_and_holds_height_and_attitude(pai
         attitude.append(float(np.linalg.norm(p.attitude_error_rad())))
 
     p.run(60.0, each=sample)
-    rms = lambda v: math.sqrt(float(np.mean(np.square(v))))  # noqa: E731
+
+    def rms(v):
+        return math.sqrt(float(np.mean(np.square(v))))
+
     assert len(fix_errors) == pytest.approx(600, abs=2)
     assert rms(horizontal) < rms(fix_errors), (rms(horizontal), rms(fix_errors))
     assert rms(vertical) < 0.3

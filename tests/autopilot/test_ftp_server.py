@@ -18,7 +18,8 @@ def test_opening_a_file_is_file_not_found_with_the_next_sequence_number():
 
 
 @pytest.mark.parametrize("opcode, err", [
-    (ftp.OP_LIST_DIRECTORY, ftp.ERR_FILE_NOT_FOUND), (ftp.OP_CALC_FILE_CRC32, ftp.ERR_FILE_NOT_FOUND),
+    (ftp.OP_LIST_DIRECTORY, ftp.ERR_FILE_NOT_FOUND),
+    (ftp.OP_CALC_FILE_CRC32, ftp.ERR_FILE_NOT_FOUND),
     (ftp.OP_REMOVE_FILE, ftp.ERR_FILE_NOT_FOUND), (ftp.OP_RENAME, ftp.ERR_FILE_NOT_FOUND),
     (ftp.OP_CREATE_FILE, ftp.ERR_FILE_PROTECTED), (ftp.OP_OPEN_FILE_WO, ftp.ERR_FILE_PROTECTED),
     (ftp.OP_CREATE_DIRECTORY, ftp.ERR_FILE_PROTECTED),

@@ -76,7 +76,9 @@ async def fly(v: Vehicle) -> dict:
         for dn, de in ((SQUARE_M, 0.0), (SQUARE_M, SQUARE_M), (0.0, SQUARE_M), (0.0, 0.0)):
             target = (n0 + dn, e0 + de)
             await offboard.set_position_ned(PositionNedYaw(target[0], target[1], -ALT_M, 0.0))
-            await until(v, lambda: math.dist(here(v)[:2], target) < 0.3, 60, f"corner {target}")
+            # until is done with the predicate when it returns: ``target`` is this corner's.
+            await until(v, lambda: math.dist(here(v)[:2], target) < 0.3,  # noqa: B023
+                        60, f"corner {target}")
             out["corners"].append((target, here(v)))
         # A circle by velocity: tangential speed plus a radial correction, from ground truth,
         # the vehicle's simulated clock deciding the angle (as a script on the vehicle's time).

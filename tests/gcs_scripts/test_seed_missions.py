@@ -48,7 +48,8 @@ def test_committed_files_are_exactly_what_the_generator_writes(tmp_path):
     assert committed == generated
     for f in generated:
         with open(tmp_path / f) as a, open(os.path.join(MISSION_DIR, f)) as b:
-            assert a.read() == b.read(), f"{f} differs: rerun make_seed_missions --out mission_files"
+            assert a.read() == b.read(), (f"{f} differs: "
+                                          "rerun make_seed_missions --out mission_files")
 
 
 @pytest.mark.parametrize("suffix", FORMATS)

@@ -52,8 +52,8 @@ def test_search_box_is_zn_times_03_to_2_clipped_to_the_parameters():
 
 
 def test_parse_loops():
-    assert [l.name for l in parse_loops("rollrate, pitchrate,z")] == ["rollrate", "pitchrate",
-                                                                      "z"]
+    names = [loop.name for loop in parse_loops("rollrate, pitchrate,z")]
+    assert names == ["rollrate", "pitchrate", "z"]
     with pytest.raises(ValueError, match="unknown"):
         parse_loops("rollrate,yawspin")
     with pytest.raises(ValueError, match="twice"):

@@ -139,7 +139,7 @@ def _n_extensions(cls) -> int:
 
 def test_protocol_version_definition_has_the_published_seed_and_layout():
     d = fast.PROTOCOL_VERSION_DEF
-    assert d.crc_extra == 217            # MAVLINK_MSG_ID_PROTOCOL_VERSION_CRC in mavlink/c_library_v2
+    assert d.crc_extra == 217  # MAVLINK_MSG_ID_PROTOCOL_VERSION_CRC in mavlink/c_library_v2
     assert d.unpacker.size == 22 and d.id == 300
     frame = fast.PROTOCOL_VERSION.frame(0, 1, 1, 200, 100, 200, [1] * 8, [2] * 8)
     assert fast.split_frames(frame) == [(0, len(frame), 300)]

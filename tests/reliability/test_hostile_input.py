@@ -48,7 +48,7 @@ def test_each_kind_is_refused_counted_and_not_obeyed(spawn):
                      for k in hostile.KINDS for _ in range(per_kind)]
         send_all(datagrams, [18570 + v.instance])
         want: dict[str, int] = {}
-        for kind, (_, counter) in hostile.KINDS.items():
+        for _, counter in hostile.KINDS.values():
             want[NAMES[counter]] = want.get(NAMES[counter], 0) + per_kind
         v.wait(lambda: all(rx_values(v).get(n) == c for n, c in want.items()), 30,
                f"RX_* counts {want}")

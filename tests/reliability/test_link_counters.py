@@ -10,7 +10,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadsitl.mavlink_fast import HIL_SENSOR
-from quadsitl.mavlink_udp import LinkCounters, MavlinkUdp
+from quadsitl.mavlink_udp import MavlinkUdp
 from tests.reliability import hostile
 
 

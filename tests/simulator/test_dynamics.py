@@ -241,7 +241,7 @@ def test_compiled_step_matches_the_interpreted_one_over_a_manoeuvre():
     x0 = airborne_state([600.0] * 4)
     for s in (fast, slow):
         s.x[:] = x0
-    for k in range(500):                          # 2 s of random commands
+    for _ in range(500):                          # 2 s of random commands
         u = steady_input(list(rng.uniform(300.0, 800.0, 4)))
         for s in (fast, slow):
             s.u[:] = u

@@ -130,7 +130,10 @@ def test_nan_states_and_setpoints_never_reach_the_motors(airframe, quadrotor):
             return state, sp
         bad = [NAN, math.inf, -math.inf][k % 3]
         field = rng.integers(0, 9)
-        vec = lambda v, i: tuple(bad if j == i else x for j, x in enumerate(v))
+
+        def vec(v, i):
+            return tuple(bad if j == i else x for j, x in enumerate(v))
+
         i = int(rng.integers(0, 3))
         if field == 0:
             state = VehicleState(vec(state.pos_ned_m, i), state.vel_ned_mps, state.q_wxyz,

@@ -82,6 +82,7 @@ def test_pid_only_and_mpc_only_modes_ignore_the_rule():
 
 
 PITCH = ChannelModel.for_airframe(AF, "pitch")
+PITCH_STEP_RAD = math.radians(10.0)
 
 
 def pitch_channel(**kw):
@@ -124,7 +125,7 @@ def test_pitch_channel_switches_on_the_degree_threshold_of_the_seed():
     assert [t[i] for _, i in r[1:]] == pytest.approx([2.004, 3.004, 4.004], abs=1e-9)
 
 
-def simulate_channel(c, seconds, setpoint=math.radians(10.0)):
+def simulate_channel(c, seconds, setpoint=PITCH_STEP_RAD):
     plant = LinearChannelPlant(PITCH)
     ys, us, br, pe, dm = [], [], [], [], []
     for _ in range(int(seconds / DT)):

@@ -1,7 +1,7 @@
 """The compiled attitude → rate → mixer kernel against the Python classes it stands in for:
 two cascades, one with the kernel, fed the same random sequences, must give the same statuses
-(to rounding) at every sample (saturation both ways, landing, airmode, rotor failure, offboard attitude,
-relay probe, non-finite inputs)."""
+(to rounding) at every sample (saturation both ways, landing, airmode, rotor failure, offboard
+attitude, relay probe, non-finite inputs)."""
 from __future__ import annotations
 
 import dataclasses

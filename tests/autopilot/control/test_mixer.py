@@ -183,7 +183,7 @@ def test_all_rotors_again_after_the_failure_is_cleared(mixer):
     assert mixer.update(14.7, (0.01, -0.02, 0.005)).rotor_thrust_n == pytest.approx(healthy)
 
 
-# ---- thrust model: THR_MDL_FAC --------------------------------------------------------------------
+# ---- thrust model: THR_MDL_FAC ------------------------------------------------------------------
 def test_thr_mdl_fac_is_declared_as_px4_with_default_one():
     from quadsitl.paramspec import param_table
     spec = param_table(MixerParams)["THR_MDL_FAC"]

@@ -94,7 +94,10 @@ def test_a_450_configured_cascade_holds_a_250_frame_with_the_guard_and_rings_wit
     off = replace(OscillationGuardParams(), amp_frac=0.0)
     _, cmds_off, _ = hover_250(off, 3.0)
     pos, cmds, c = hover_250(OscillationGuardParams(), 6.0)
-    ringing = lambda cm: float(np.abs(np.diff(cm[-250:], axis=0)).mean())  # noqa: E731
+
+    def ringing(cm):
+        return float(np.abs(np.diff(cm[-250:], axis=0)).mean())
+
     # Without the guard the commands jump by tens of percent from one sample to the next…
     assert ringing(cmds_off) > 0.1, ringing(cmds_off)
     # … with it they settle, and the 250 holds its place.

@@ -41,7 +41,8 @@ def tilt_deg(q) -> float:
 def test_hover_thrust_param_is_the_normalised_weight(airframe):
     # 1.5 kg · 9.80665 / 29.4192 N
     assert hover_thrust_normalized(airframe) == pytest.approx(14.709975 / 29.4192, rel=1e-9)
-    assert PositionControlParams.for_airframe(airframe).thr_hover == pytest.approx(0.500013, abs=1e-6)
+    thr_hover = PositionControlParams.for_airframe(airframe).thr_hover
+    assert thr_hover == pytest.approx(0.500013, abs=1e-6)
     pc = PositionControl(airframe)
     assert pc.max_thrust_n == pytest.approx(MAX_THRUST_N)
 

@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
-
 from autopilot.control.cascade import AttitudeOverride, CascadedPid, TrajectorySetpoint
 from autopilot.control.nmpc import ACTIVE_NMPC, NmpcParams
 from autopilot.control.composite import CompositeParams

@@ -6,7 +6,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
 from autopilot.control.attitude_control import AttitudeControlParams
 from autopilot.control.cascade import CascadedPid, CascadeGains, TrajectorySetpoint
