@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 # (≈ 0.15 s each, hundreds of starts in the suite). compileall writes the cache explicitly,
 # and only for files changed since it last ran.
 bytecode: $(STAMP)
-	@$(BIN)/python -m compileall -q -j 0 autopilot simulator quadsitl gcs_scripts bench tests
+	@$(BIN)/python -m compileall -q -j 0 autopilot simulator quadsitl quadsitl_app gcs_scripts bench tests
 
 sitl: bytecode
 	$(BIN)/quadsitl run $(ARGS)

@@ -24,8 +24,8 @@ from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from bench.flight import BENCH_FIRST_INSTANCE, BENCH_INSTANCES  # noqa: E402
 from gcs_scripts.link import LinkError, connect  # noqa: E402
+from gcs_scripts.sim_control import SimControl  # noqa: E402
 from gcs_scripts.sitl import SitlError, SitlVehicle  # noqa: E402
-from quadsitl.fly import SimControl  # noqa: E402
 from quadsitl.lifetime import child_env  # noqa: E402
 from quadsitl.ports import instance_ports, port_free  # noqa: E402
 
@@ -64,7 +64,7 @@ def start_fleet(n: int, first: int, storage_dir: str, out, pinned: bool
     ``taskset`` on core k mod CPUs — a process alone on its CPU set does not busy-poll the
     lockstep link (autopilot/node.py, simulator/node.py ``spin_s``), which with more pairs
     than cores only burns the time another pair needed."""
-    run = [sys.executable, "-c", "import sys; from quadsitl.cli import main; sys.exit(main())",
+    run = [sys.executable, "-c", "import sys; from quadsitl_app.cli import main; sys.exit(main())",
            "run", "--speed", "max", "--storage-dir", storage_dir]
     if not pinned:
         groups = [([], ["--count", str(n), "--instance", str(first)])]

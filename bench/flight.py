@@ -30,8 +30,8 @@ from gcs_scripts import fly_mission  # noqa: E402
 from gcs_scripts.mission_plan import MissionPlan  # noqa: E402
 from gcs_scripts.progress import StatusOutput  # noqa: E402
 from gcs_scripts.sitl import SitlConfig, SitlError, SitlVehicle, free_instance  # noqa: E402
-from quadsitl.cli import stop_processes  # noqa: E402
 from quadsitl.perf import parse_budget_table  # noqa: E402
+from quadsitl.processes import stop_processes  # noqa: E402
 
 BENCH_FIRST_INSTANCE, BENCH_INSTANCES = 200, 20
 CONTROLLERS = (("pid", 0), ("composite", 1), ("nmpc", 2))

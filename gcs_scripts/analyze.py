@@ -16,7 +16,7 @@ import math
 import os
 import sys
 
-from autopilot.flightlog.reader import LogReadError
+from quadsitl.flightlog.reader import LogReadError
 
 from . import tool
 from .flight_data import FlightData, from_log

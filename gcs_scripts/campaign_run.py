@@ -29,10 +29,11 @@ from gcs_scripts.flight_metrics import distance_to_polyline
 from gcs_scripts.link import LinkError, command_long
 from gcs_scripts.mission_file import parse_mission_text
 from gcs_scripts.progress import StatusOutput
+from gcs_scripts.sim_control import PLACE_COMMANDS, target_ned
 from gcs_scripts.sitl import SitlConfig, SitlError, SitlVehicle
-from quadsitl.fly import PLACE_COMMANDS, process_died, target_ned
 from quadsitl.geodesy import LocalTangentPlane
 from quadsitl.ports import claim_instance, release_instance
+from quadsitl.processes import process_died
 
 HOME = (47.397742, 8.545594, 488.0)    # the simulator's default home (SitlVehicle's)
 STARTUP_TIMEOUT_S = 60.0

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from autopilot.flightlog import topics
-from autopilot.flightlog.frames import decode_frame
-from autopilot.flightlog.reader import LogContents, LogReadError, read_log
 from quadsitl import mission_item as mi
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.frames import decode_frame
+from quadsitl.flightlog.reader import LogContents, LogReadError, read_log
 from quadsitl.geodesy import LocalTangentPlane
 
 

@@ -11,10 +11,10 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.flightlog.encode import euler_rpy
-from autopilot.modes import FlightMode
 from quadsitl import mission_item as mi
 from quadsitl.geodesy import LocalTangentPlane
+from quadsitl.modes import FlightMode
+from quadsitl.rotation import euler_rpy
 
 from .flight_data import FlightData, Series, TimelineEntry
 from .link import Link, LinkError, command_long

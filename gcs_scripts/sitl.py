@@ -25,9 +25,10 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs_scripts.link import Link, LinkError, command_long, connect
-from quadsitl.fly import SimControl
+from gcs_scripts.sim_control import SimControl
 from quadsitl.lifetime import child_env
 from quadsitl.ports import claim_instance, release_instance
+from quadsitl.processes import stop_processes
 
 FIRST_INSTANCE = 40          # above what an operator runs by hand (0…)
 INSTANCES = 40
@@ -128,7 +129,6 @@ class SitlVehicle:
                 raise SitlError(f"{p.args[2]} exited with {p.returncode}: {self.output()}")
 
     def stop(self) -> None:
-        from quadsitl.cli import stop_processes
         stop_processes(self.procs)
         self.procs = []
         if self.link is not None:

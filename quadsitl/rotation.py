@@ -88,6 +88,18 @@ def euler_from_quat(q: np.ndarray) -> tuple[float, float, float]:
     return roll, pitch, yaw
 
 
+def euler_rpy(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) of a unit quaternion, 3-2-1: euler_from_quat on plain floats
+    (the flight log's encoder calls it for every attitude it writes)."""
+    sin_pitch = 2.0 * (w * y - z * x)
+    if abs(sin_pitch) > 1.0 - 1e-12:
+        return (0.0, math.copysign(math.pi / 2, sin_pitch),
+                math.atan2(-2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)))
+    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            math.asin(sin_pitch),
+            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
 def quat_from_rotvec(rotvec_rad: np.ndarray) -> np.ndarray:
     """Quaternion of a rotation vector (axis × angle)."""
     angle = math.sqrt(float(np.dot(rotvec_rad, rotvec_rad)))

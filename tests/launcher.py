@@ -10,7 +10,7 @@ import pytest
 from quadsitl.lifetime import child_env
 from tests.conftest import REPO
 
-QUADSITL = ["-c", "import sys; from quadsitl.cli import main; sys.exit(main())"]
+QUADSITL = ["-c", "import sys; from quadsitl_app.cli import main; sys.exit(main())"]
 
 
 def quadsitl(*args: str, timeout_s: float = 300.0) -> tuple[int, str, str]:

@@ -1,4 +1,5 @@
-"""Messages of the flight-log topics (topics.py) from the autopilot's own objects — pure.
+"""Messages of the flight-log topics (quadsitl.flightlog.topics) from the autopilot's own
+objects — pure.
 
 These run in the recorder's writer thread, not in the control loop, so they take the objects as
 the node has them (EstimatorOutput, TrajectorySetpoint, CascadeStatus, … — created afresh every
@@ -19,8 +20,9 @@ from enum import Enum
 
 import numpy as np
 
-from . import topics
-from .frames import Frame
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.frames import Frame
+from quadsitl.rotation import euler_rpy
 
 _B64 = base64.b64encode
 _BOOL = ("false", "true")
@@ -124,17 +126,6 @@ def _q(s: str) -> str:
 
 def _f(x) -> float:
     return math.nan if x is None else x
-
-
-def euler_rpy(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) of a unit quaternion, 3-2-1 (quadsitl.rotation's, on plain floats)."""
-    sin_pitch = 2.0 * (w * y - z * x)
-    if abs(sin_pitch) > 1.0 - 1e-12:
-        return (0.0, math.copysign(math.pi / 2, sin_pitch),
-                math.atan2(-2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)))
-    return (math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
-            math.asin(sin_pitch),
-            math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
 
 
 # ---- /mavlink/<link>/<dir> --------------------------------------------------------------------

@@ -21,7 +21,7 @@ from __future__ import annotations
 import threading
 import time
 
-from . import topics
+from quadsitl.flightlog import topics
 from .scene import FlownPath, flown_path_update, planned_path_update
 
 DEFAULT_PORT = 8765             # Foxglove's default for a WebSocket connection

@@ -24,7 +24,7 @@ from mcap.opcode import Opcode
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 
-from . import topics
+from quadsitl.flightlog import topics
 
 PROFILE = ""                       # plain JSON-schema MCAP, no ROS profile
 LIBRARY = "quadsitl.flightlog"

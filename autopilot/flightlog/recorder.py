@@ -39,10 +39,11 @@ from collections import deque
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.frames import split_frames
 from quadsitl.geodesy import LocalTangentPlane
 
-from . import encode, topics
-from .frames import split_frames
+from . import encode
 from .mcap_file import LogFile
 
 SPLITS = ("flight", "run")

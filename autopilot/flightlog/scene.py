@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from . import topics
+from quadsitl.flightlog import topics
 
 FLOWN_RGBA = (0.2, 0.6, 1.0, 1.0)      # blue: where the vehicle went (its estimate)
 PLANNED_RGBA = (1.0, 0.6, 0.1, 1.0)    # orange: the mission

@@ -17,7 +17,7 @@ from gcs_scripts import mission_client, param_client
 from gcs_scripts.link import ANY, Link, LinkError, command_long
 from gcs_scripts.readiness.profile import Profile
 from gcs_scripts.readiness.result import FAIL, PASS, SKIP, WARN, CheckResult
-from autopilot.geofence import Geofence, zones_from_items   # pure geometry, no vehicle code
+from quadsitl.geofence import Geofence, zones_from_items   # pure geometry, no vehicle code
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem
 
 M = mavlink2

@@ -11,10 +11,10 @@ import time
 
 import pytest
 
-from autopilot.flightlog import topics
-from autopilot.flightlog.reader import read_log
 from gcs_scripts import log_download
 from gcs_scripts.link import connect
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.reader import read_log
 from tests.stack import MAV, Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

@@ -1,8 +1,8 @@
 """Fence geometry in NED: polygons and circles, inclusion and exclusion, PX4's limits."""
 from __future__ import annotations
 
-from autopilot.geofence import (CIRCLE_EXCLUSION, CIRCLE_INCLUSION, POLYGON_EXCLUSION,
-                                POLYGON_INCLUSION, Geofence, Zone, zones_from_items)
+from quadsitl.geofence import (CIRCLE_EXCLUSION, CIRCLE_INCLUSION, POLYGON_EXCLUSION,
+                               POLYGON_INCLUSION, Geofence, Zone, zones_from_items)
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem
 
 HOME = (0.0, 0.0, 0.0)

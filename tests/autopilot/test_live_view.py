@@ -11,8 +11,8 @@ import sys
 
 import pytest
 
-from autopilot.flightlog import topics
-from autopilot.flightlog.reader import read_log
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.reader import read_log
 from tests.conftest import REPO, free_instance
 from tests.foxglove_client import FoxgloveClient, free_tcp_port
 from tests.stack import MAV, Vehicle

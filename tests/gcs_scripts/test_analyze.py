@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.flightlog import topics
 from autopilot.flightlog.mcap_file import LogFile
 from gcs_scripts import analyze
 from gcs_scripts.flight_data import from_log
 from gcs_scripts.flight_metrics import find_steps, tracking_error
+from quadsitl.flightlog import topics
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DT = 0.004

@@ -89,7 +89,7 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
 def test_flight_logs_are_read_in_worker_processes_as_they_would_be_here(tmp_path):
     """``load_all`` with 2 jobs forks readers: every record gets what from_log gives in this
     process, and a file that is no flight log fails the load with its reason."""
-    from autopilot.flightlog.reader import LogReadError
+    from quadsitl.flightlog.reader import LogReadError
     from gcs_scripts.experiments.runner import load_all
     from gcs_scripts.flight_data import from_log
     from gcs_scripts.flights import FlightRecord

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from quadsitl.cli import build_parser
+from quadsitl_app.cli import build_parser
 from tests.conftest import REPO, free_instance
 from tests.launcher import quadsitl
 

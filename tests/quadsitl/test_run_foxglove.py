@@ -4,7 +4,8 @@ from __future__ import annotations
 import pytest
 
 from autopilot.cli import build_parser as autopilot_parser
-from quadsitl.cli import build_parser, vehicle_commands
+from quadsitl_app.cli import build_parser
+from quadsitl_app.launch import vehicle_commands
 
 
 def _ports(argv: list[str]) -> list[str | None]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.flightlog.frames import decode_frame, split_frames
+from quadsitl.flightlog.frames import decode_frame, split_frames
 
 
 def _v2(msg, seq: int = 0, sysid: int = 1, compid: int = 1) -> bytes:

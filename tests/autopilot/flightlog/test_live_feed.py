@@ -10,11 +10,12 @@ import time
 
 import pytest
 
-from autopilot.flightlog import Recorder, topics
+from autopilot.flightlog import Recorder
 from autopilot.flightlog.live_view import LiveView
-from autopilot.flightlog.reader import read_log
 from autopilot.flightlog.scene import FlownPath, flown_path_update, planned_path_update
 from autopilot.modes import FlightMode
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.reader import read_log
 from tests.autopilot.flightlog.recording import HOME, strict_json
 from tests.foxglove_client import FoxgloveClient, free_tcp_port
 

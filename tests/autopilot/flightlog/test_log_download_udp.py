@@ -14,9 +14,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.flightlog import Recorder, mavlink_replies
 from autopilot.flightlog.log_protocol import LogDataReply, LogProtocol, Pacer
 from autopilot.flightlog.log_store import LogStore
-from autopilot.flightlog.reader import read_log
 from gcs_scripts import log_download
 from gcs_scripts.link import connect
+from quadsitl.flightlog.reader import read_log
 from quadsitl.mavlink_udp import MavlinkUdp
 from tests.autopilot.flightlog.recording import FakeClock, Flight
 

@@ -11,9 +11,9 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Chunk, MessageIndex
 from mcap.stream_reader import StreamReader
 
-from autopilot.flightlog import topics
 from autopilot.flightlog.mcap_file import LogFile
-from autopilot.flightlog.reader import read_log
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.reader import read_log
 
 
 class KeptBytes(io.BytesIO):

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from autopilot.flightlog import Recorder, log_file_name, topics
-from autopilot.flightlog.reader import read_log
+from autopilot.flightlog import Recorder, log_file_name
 from autopilot.modes import FlightMode
+from quadsitl.flightlog import topics
+from quadsitl.flightlog.reader import read_log
 from quadsitl.rotation import dcm_from_quat
 from tests.autopilot.flightlog.recording import HOME, strict_json
 

@@ -270,7 +270,7 @@ def schema_for(topic: str) -> dict:
     try:
         return SCHEMAS[topic]
     except KeyError:
-        raise KeyError(f"{topic!r} is not a flight-log topic (see autopilot.flightlog.topics)") \
+        raise KeyError(f"{topic!r} is not a flight-log topic (see quadsitl.flightlog.topics)") \
             from None
 
 

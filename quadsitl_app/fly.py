@@ -3,7 +3,7 @@
 1. Check everything that can be checked alone first — the mission file (a bad field names its
    item; a place more than 10 km from the simulated home is a mistake too), the options, the
    airframe, the instance's UDP ports — and start nothing if any is wrong.
-2. Start the autopilot and the simulator as ``quadsitl run`` does (``quadsitl.cli``), with a
+2. Start the autopilot and the simulator as ``quadsitl run`` does (``quadsitl_app.launch``), with a
    fresh parameter/mission store unless ``--storage-dir`` says otherwise.
 3. Connect as a ground station on ``udpout:127.0.0.1:18570+I`` and fly the file with
    :mod:`gcs_scripts.fly_mission` (the same code as the operator tool), while listening to the
@@ -42,7 +42,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from bisect import bisect_left
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -51,93 +50,27 @@ from gcs_scripts.link import Link, LinkError, command_long, connect
 from gcs_scripts.mission_file import MissionFileError, read_mission_file
 from gcs_scripts.mission_plan import AMSL_FRAMES, RELATIVE_ALT_FRAMES, command_name
 from gcs_scripts.progress import Position, StatusOutput, horizontal_distance_m
+from gcs_scripts.sim_control import PLACE_COMMANDS, SimControl, target_ned
 from quadsitl import mission_item as mi
 from quadsitl.airframe import AirframeError, load_airframe
-from quadsitl.cli import start_vehicle, stop_processes, vehicle_log_dir
 from quadsitl.cliargs import parse_param, parse_triple
 from quadsitl.geodesy import LocalTangentPlane
-from quadsitl.mavlink_udp import MavlinkUdp
 from quadsitl.ports import port_free
+from quadsitl.processes import process_died, stop_processes
+from quadsitl_app.launch import start_vehicle, vehicle_log_dir
 
 PROG = "quadsitl fly"
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)   # the simulator's default (PX4 SITL's Zurich)
 STARTUP_TIMEOUT_S = 60.0       # first HEARTBEAT after starting the processes (wall)
 POSITION_RATE_HZ = 25.0        # GLOBAL_POSITION_INT on our link: the estimate at each reach
 TRUTH_RATE_HZ = 50.0           # the simulator's ground truth on its control link
-TRUTH_MATCH_S = 0.1            # truth sample at most this far from the time asked for
 MAX_RANGE_M = 10_000.0         # a place farther from home than this is a planning mistake
-PLACE_COMMANDS = (mi.NAV_WAYPOINT, mi.NAV_TAKEOFF, mi.NAV_LAND, mi.NAV_LOITER_TIME,
-                  mi.NAV_LOITER_UNLIM, mi.NAV_LOITER_TURNS)
 
 
 class FlyError(Exception):
     def __init__(self, message: str, code: int = fly_mission.EXIT_FAILED):
         super().__init__(message)
         self.code = code
-
-
-# ---- the simulator's control link ------------------------------------------------------------
-class SimControl:
-    """Ground truth (LOCAL_POSITION_NED, relative to the resting start) and NAMED_VALUE_FLOAT
-    status from the simulator's control link. It sends to whoever spoke last: we say hello."""
-
-    def __init__(self, instance: int):
-        self.link = MavlinkUdp("udpout", "127.0.0.1", 14600 + instance, 254, 190)
-        self.truth: list[tuple[int, float, float, float]] = []   # (time_boot_ms, n, e, d)
-        self.values: dict[str, float] = {}
-        self.values_ms = -1
-        self._hello_at = 0.0
-
-    def hello(self) -> None:
-        self.link.send(mavlink2.MAVLink_heartbeat_message(
-            mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, 0, 0))
-
-    def set_param(self, name: str, value: float) -> None:
-        self.link.send(mavlink2.MAVLink_param_set_message(
-            1, 1, name.encode(), value, mavlink2.MAV_PARAM_TYPE_REAL32))
-
-    def poll(self) -> None:
-        now = time.monotonic()
-        if now - self._hello_at >= 1.0:
-            self._hello_at = now
-            self.hello()
-        for m in self.link.receive():
-            t = m.get_type()
-            if t == "LOCAL_POSITION_NED":
-                if not self.truth or m.time_boot_ms > self.truth[-1][0]:
-                    self.truth.append((m.time_boot_ms, m.x, m.y, m.z))
-            elif t == "NAMED_VALUE_FLOAT":
-                name = m.name.rstrip("\x00") if isinstance(m.name, str) else ""
-                self.values[name] = m.value
-                self.values_ms = max(self.values_ms, m.time_boot_ms)
-
-    def wait_values_after(self, time_boot_ms: int, timeout_s: float) -> bool:
-        """Wait for a status report from at least ``time_boot_ms`` (one per simulated s)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            self.poll()
-            if self.values_ms >= time_boot_ms and "TD_MAX" in self.values:
-                return True
-            time.sleep(0.02)
-        return False
-
-    def truth_at(self, time_boot_ms: int) -> tuple[float, float, float] | None:
-        """Truth NED interpolated at ``time_boot_ms``, or None if no sample is near."""
-        tr = self.truth
-        if not tr:
-            return None
-        k = bisect_left(tr, (time_boot_ms,))
-        if 0 < k < len(tr):
-            (t0, *a), (t1, *b) = tr[k - 1], tr[k]
-            if t1 - t0 <= 2000 * TRUTH_MATCH_S:
-                w = (time_boot_ms - t0) / (t1 - t0)
-                return tuple(x + w * (y - x) for x, y in zip(a, b))
-        near = min((tr[j] for j in (k - 1, k) if 0 <= j < len(tr)),
-                   key=lambda s: abs(s[0] - time_boot_ms))
-        return tuple(near[1:]) if abs(near[0] - time_boot_ms) <= 1000 * TRUTH_MATCH_S else None
-
-    def close(self) -> None:
-        self.link.close()
 
 
 # ---- recording the flight ----------------------------------------------------------------------
@@ -156,34 +89,6 @@ class Recorder(fly_mission.FlightObserver):
 
     def abort_reason(self) -> str | None:
         return process_died(self.procs, self.logs)
-
-
-def process_died(procs, logs) -> str | None:
-    for name, p in zip(("autopilot", "simulator"), procs):
-        if p.poll() is not None:
-            where = f" (see {logs[name]})" if logs.get(name) else ""
-            return f"the {name} exited with code {p.returncode}{where}"
-    return None
-
-
-def target_ned(item: mi.MissionItem, ltp: LocalTangentPlane, home_alt_m: float
-               ) -> tuple[float | None, float | None, float | None]:
-    """Where ``item`` sends the vehicle in the truth frame (NED from the resting start, which
-    is the simulator's home); None for an axis it does not fix."""
-    if item.command not in PLACE_COMMANDS:
-        return None, None, None
-    if item.command == mi.NAV_LAND:
-        d = 0.0
-    elif item.frame in RELATIVE_ALT_FRAMES:
-        d = -item.z
-    elif item.frame in AMSL_FRAMES:
-        d = -(item.z - home_alt_m)
-    else:
-        d = None
-    if item.command == mi.NAV_TAKEOFF or (item.x == 0 and item.y == 0):
-        return None, None, d
-    n, e, _ = ltp.ned_from_geodetic(item.x / 1e7, item.y / 1e7, home_alt_m)
-    return n, e, d
 
 
 def _distances(dn, de, dd) -> dict:
@@ -414,8 +319,8 @@ def analyse_flight_log(args) -> dict | None:
     """The newest flight log's analysis (metrics, timeline, PNG plots into the report
     directory), or None when there is no log to analyse."""
     from autopilot.flightlog.log_store import LogStore
-    from autopilot.flightlog.reader import LogReadError
     from gcs_scripts.analyze import write_report
+    from quadsitl.flightlog.reader import LogReadError
 
     latest = LogStore(vehicle_log_dir(args, args.instance) or "").latest()
     if latest is None:
