@@ -8,7 +8,7 @@ import socket
 
 import pytest
 
-from quadsitl.cli import build_parser
+from quadsitl_app.cli import build_parser
 from tests.conftest import REPO, free_instance
 from tests.launcher import quadsitl
 
