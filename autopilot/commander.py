@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.vehicle_params import CommanderParams
 
 

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot import standard_modes, telemetry
 from autopilot.calibration import GyroCalibration
 from autopilot.commander import Outcome, Result
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.streams import MSG_IDS
 from quadsitl.mavlink_fast import PROTOCOL_VERSION, EncodedMessage
 

@@ -18,7 +18,7 @@ import math
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
 from autopilot.jerk_limited import JerkLimitedPoint
 from autopilot.mission_executor import MissionExecutor
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.trajectory import LineSegment, MotionLimits, arrived, velocity_toward
 from autopilot.vehicle_params import NavigationParams
 from quadsitl.rotation import euler_from_quat

@@ -38,7 +38,7 @@ from autopilot.hal.link_watch import SensorLinkWatch
 from autopilot.hal.mavlink_hil import MavlinkHil
 from autopilot.link_health import RxReport
 from autopilot.mission import MissionProtocol, MissionStore, MissionStoreError
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.param_file import ParamFile
 from autopilot.param_protocol import ParamProtocol
 from autopilot.snapshot import SnapshotBuilder

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from autopilot.control.attitude_control import AttitudeControlParams
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
 from autopilot.control.position_control import PositionControlParams
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl.paramspec import param
 from quadsitl.rotation import euler_from_quat
 

@@ -12,18 +12,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.commander import EXTERNAL_MODES
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
 from autopilot.manual_control import (AltitudeControlTask, ManualControlInput,
                                       ManualControlParams, PositionControlTask,
                                       manual_entry_refusal)
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.offboard import (OffboardLimits, OffboardMonitor, OffboardParams, TextThrottle,
                                 decode_attitude_target, decode_global_int, decode_local_ned,
                                 offboard_entry_refusal, offboard_loss_action)
-
-# EXTERNAL_MODES is re-exported: the node takes it from here with the rest of this module.
-__all__ = ["EXTERNAL_MODES", "Failsafe", "PilotInputs", "climbing"]
 
 _LABELS = {FlightMode.OFFBOARD: "Offboard", FlightMode.POSCTL: "Position",
            FlightMode.ALTCTL: "Altitude"}

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import development as dev
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 
 # (mode, standard mode, name shown to the operator, properties)
 AVAILABLE = (

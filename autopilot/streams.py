@@ -19,19 +19,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot import telemetry
-from quadsitl.paramspec import param
 
-
-@dataclass(frozen=True)
-class TelemetryParams:
-    api_wall_cap: float = param("QS_TLM_API_WCAP", 4.0, 0.0, 1000.0, "",
-                                "API link default streams: at most this × their rate per wall "
-                                "second at high speed factors (0 = no cap)")
 
 BUILDERS = {
     "HEARTBEAT": telemetry.heartbeat, "SYS_STATUS": telemetry.sys_status,

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 
 SENSOR_GYRO = mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
 SENSOR_ACCEL = mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL

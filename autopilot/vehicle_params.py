@@ -77,3 +77,11 @@ class LandDetectorParams:
                                     "this × (hover − MPC_THR_MIN) counts as ground contact")
     trigger_s: float = param("LNDMC_TRIG_TIME", 0.7, 0.1, 5.0, "s",
                              "how long the landed conditions must hold")
+
+
+@dataclass(frozen=True)
+class TelemetryParams:
+    """The node's telemetry streams (autopilot.streams)."""
+    api_wall_cap: float = param("QS_TLM_API_WCAP", 4.0, 0.0, 1000.0, "",
+                                "API link default streams: at most this × their rate per wall "
+                                "second at high speed factors (0 = no cap)")

@@ -37,7 +37,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.control.position_control import hover_thrust_normalized
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from gcs_scripts import param_client
 from gcs_scripts.flight_data import FlightData, from_log
 from gcs_scripts.sitl import SitlConfig, SitlError, SitlVehicle

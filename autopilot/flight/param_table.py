@@ -22,8 +22,8 @@ from autopilot.estimator import EkfParams
 from autopilot.failsafe import FailsafeParams
 from autopilot.manual_control import ManualControlParams
 from autopilot.offboard import OffboardParams
-from autopilot.streams import TelemetryParams
-from autopilot.vehicle_params import CommanderParams, LandDetectorParams, NavigationParams
+from autopilot.vehicle_params import (CommanderParams, LandDetectorParams, NavigationParams,
+                                      TelemetryParams)
 from quadsitl.airframe import load_airframe
 from quadsitl.paramspec import ParamStore
 from quadsitl.signing import SigningParams

@@ -21,7 +21,8 @@ import math
 
 import numpy as np
 
-from autopilot.commander import NO_POSITION_MODES, Commander, HealthReport, Outcome, Result
+from autopilot.commander import (EXTERNAL_MODES, NO_POSITION_MODES, Commander, HealthReport,
+                                 Outcome, Result)
 from autopilot.control.cascade import (AttitudeOverride, CascadedPid, TrajectorySetpoint,
                                        VehicleState)
 from autopilot.control.registry import ControllerRegistry
@@ -30,15 +31,15 @@ from autopilot.failsafe import Action, Failsafe, FailsafeInputs
 from autopilot.flight.events import (SEVERITY_CRITICAL, SEVERITY_INFO, SEVERITY_WARNING,
                                      FlightEvents)
 from autopilot.flight.param_table import build_param_store
-from autopilot.geofence import Geofence, zones_from_items
+from quadsitl.geofence import Geofence, zones_from_items
 from autopilot.hover_learning import HoverLearning
 from autopilot.land_detector import LandDetector
 from autopilot.mission_executor import MissionExecutor
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.motor_monitor import MotorMonitor
 from autopilot.navigator import Navigator
 from autopilot.offboard import elapsed_on_link_s
-from autopilot.pilot_inputs import EXTERNAL_MODES, PilotInputs, climbing
+from autopilot.pilot_inputs import PilotInputs, climbing
 from quadsitl import mission_item as mi
 from quadsitl.earth import earth_field_ned_gauss
 from quadsitl.geodesy import LocalTangentPlane

@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 
 from autopilot.commander import Commander, HealthReport, Result
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.vehicle_params import CommanderParams
 
 HEALTHY = HealthReport(True, True, True, True, True, True, True)

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from tests.stack import MAV, Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from gcs_scripts import mission_client
 from gcs_scripts.link import Link
 from quadsitl.airframe import GRAVITY_MPS2

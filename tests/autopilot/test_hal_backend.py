@@ -14,7 +14,7 @@ import pytest
 
 from autopilot.estimator import MagSample
 from autopilot.hal import BaroReading, BatteryReading, GnssFix, Hal, ImuFrame
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.flight.stack import IDLE_COMMAND
 from autopilot.node import ApConfig, AutopilotNode
 from quadsitl.earth import earth_field_ned_gauss

@@ -14,16 +14,17 @@ import sys
 import autopilot
 import autopilot.control
 import autopilot.estimator
+import autopilot.flight
 
 FORBIDDEN = ("pymavlink", "quadsitl.mavlink_udp", "quadsitl.mavlink_fast",
              "autopilot.hal.mavlink_hil", "autopilot.node")
 CORE_MODULES = ("autopilot.navigator", "autopilot.commander", "autopilot.failsafe",
                 "autopilot.mission_executor", "autopilot.land_detector",
-                "autopilot.motor_monitor", "autopilot.geofence", "autopilot.jerk_limited",
-                "autopilot.trajectory", "autopilot.modes", "autopilot.orbit",
+                "autopilot.motor_monitor", "autopilot.jerk_limited",
+                "autopilot.trajectory", "autopilot.orbit",
                 "autopilot.mission_heading", "autopilot.vehicle_params",
                 "autopilot.calibration", "autopilot.hal")
-CORE_PACKAGES = (autopilot.control, autopilot.estimator)
+CORE_PACKAGES = (autopilot.control, autopilot.estimator, autopilot.flight)
 
 
 def _core_module_names() -> list[str]:
@@ -104,3 +105,23 @@ def test_the_static_check_catches_forbidden_imports_in_every_form():
         "quadsitl.mavlink_fast.HIL_SENSOR"]
     assert "autopilot.control.mixer" in mods
     assert not _forbidden("autopilot.hal") and not _forbidden("quadsitl.mavlink_udpx")
+
+
+FLIGHT_STACK_FORBIDDEN = ("time", "socket", "select", "selectors", "datetime", "threading")
+
+
+def test_the_flight_stack_reads_no_clock_and_opens_no_socket():
+    """autopilot.flight takes time from the sensor samples and wall time as a value passed in
+    (``FlightStack.wall_s``): its own sources import no clock, socket or thread module."""
+    pkg_dir = os.path.dirname(autopilot.flight.__file__)
+    offenders = []
+    for m in pkgutil.iter_modules([pkg_dir]):
+        with open(os.path.join(pkg_dir, m.name + ".py"), encoding="utf-8") as f:
+            mods = _imported_modules(f.read(), "autopilot.flight")
+        offenders += [(m.name, x) for x in mods
+                      if x.split(".")[0] in FLIGHT_STACK_FORBIDDEN or _forbidden(x)]
+    assert len(list(pkgutil.iter_modules([pkg_dir]))) >= 3   # stack, events, param table
+    assert offenders == []
+    assert [x for x in _imported_modules("import time\nfrom time import monotonic\n",
+                                         "autopilot.flight")
+            if x.split(".")[0] in FLIGHT_STACK_FORBIDDEN] == ["time", "time", "time.monotonic"]

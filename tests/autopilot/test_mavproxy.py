@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from tests.conftest import REPO, free_instance
 from tests.stack import Vehicle
 

@@ -17,7 +17,7 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw  # noqa: E402
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from tests.stack import Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]

@@ -12,7 +12,7 @@ import pytest
 from autopilot.control.cascade import VehicleState
 from autopilot.mission_executor import MissionExecutor
 from autopilot.mission_heading import Heading
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.navigator import Navigator
 from autopilot.orbit import Orbit
 from autopilot.vehicle_params import NavigationParams

@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl import mission_item as mi
 from quadsitl.geodesy import LocalTangentPlane
 from simulator.node import DEFAULT_HOME

@@ -1,7 +1,7 @@
 """PX4 custom mode encoding, hand-worked."""
 from __future__ import annotations
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 
 
 def test_custom_mode_numbers_are_px4s():

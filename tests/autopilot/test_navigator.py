@@ -6,7 +6,7 @@ import math
 import pytest
 
 from autopilot.control.cascade import VehicleState
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.navigator import TAKEOFF_BRAKE_MPS2, Navigator, braking_distance_m
 from autopilot.vehicle_params import NavigationParams
 

@@ -10,7 +10,7 @@ from autopilot.control.attitude_control import AttitudeControlParams
 from autopilot.control.cascade import VehicleState
 from autopilot.control.position_control import PositionControlParams
 from autopilot.manual_control import ManualControlParams
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.offboard import (
     NO_LOCAL_POSITION, NO_OFFBOARD_SIGNAL, LossAction, OffboardLimits, OffboardMonitor,
     OffboardParams, OffboardSetpoint, TextThrottle, decode_attitude_target, decode_global_int,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from gcs_scripts import mission_client
 from gcs_scripts.link import Link
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem

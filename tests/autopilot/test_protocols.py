@@ -8,7 +8,7 @@ import pytest
 from pymavlink import mavutil
 
 from autopilot import ftp_server
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl import mavlink_fast
 from tests.stack import MAV, Vehicle
 

@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot import telemetry
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from autopilot.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ
 
 

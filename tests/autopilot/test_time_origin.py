@@ -10,7 +10,7 @@ from autopilot.hal import KIND_GNSS, KIND_IMU, KIND_RESTART, SensorRestart
 from autopilot.hal.clock import (FORWARD_JUMP_US, KIND_CLOCK_JUMP, RESTART_BACKSTEP_US, TICK_US,
                                  ClockJump, SourceClock)
 from autopilot.hal.mavlink_hil import MavlinkHil
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl.mavlink_udp import MavlinkUdp
 from tests.conftest import free_instance
 from tests.stack import MAV, Vehicle

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from tests.conftest import free_instance
 from tests.stack import MAV, Vehicle
 

@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl import mission_item as mi
 from quadsitl.airframe import available_airframes, hover_command, load_airframe
 from quadsitl.geodesy import LocalTangentPlane

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from gcs_scripts import mission_client, param_client
 from gcs_scripts.link import connect
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem

@@ -8,7 +8,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.control.cascade import CascadedPid, TrajectorySetpoint, VehicleState
 from autopilot.estimator import Ekf, EkfParams
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 
 HOME = (47.397742, 8.545594, 488.0)
 

@@ -13,7 +13,7 @@ import pytest
 from autopilot.flightlog import Recorder
 from autopilot.flightlog.live_view import LiveView
 from autopilot.flightlog.scene import FlownPath, flown_path_update, planned_path_update
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl.flightlog import topics
 from quadsitl.flightlog.reader import read_log
 from tests.autopilot.flightlog.recording import HOME, strict_json

@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from autopilot.flightlog import Recorder, log_file_name
-from autopilot.modes import FlightMode
+from quadsitl.modes import FlightMode
 from quadsitl.flightlog import topics
 from quadsitl.flightlog.reader import read_log
 from quadsitl.rotation import dcm_from_quat
