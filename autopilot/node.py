@@ -103,7 +103,10 @@ class AutopilotNode(FlightEvents):
                 self.storage.load_into(store)
             for name, value in (cfg.params or {}).items():
                 store.set(name, value)
-        self.stack = FlightStack(self.af, self.mission_store, self, configure)
+        # The NMPC's watchdog times its solves on the performance counter: real time, as a
+        # flight controller's deadline is.
+        self.stack = FlightStack(self.af, self.mission_store, self, configure,
+                                 solver_clock=time.perf_counter)
         self.store = self.stack.store
         self.params = ParamProtocol(self.store, self._param_changed)
 
@@ -234,7 +237,7 @@ class AutopilotNode(FlightEvents):
         self.predict_perf.add(t1 - started)
         control_perf = self._control_perf[s.controllers.selected]
         s.control(dt_s)
-        if getattr(s.cascade_status, "nmpc_ran", False):   # the solver's own clock
+        if s.cascade_status.solved:   # timed on the solver's own clock
             self.nmpc_perf.add(s.cascade_status.solve_time_s)
         t2 = perf()
         control_perf.add(t2 - t1)

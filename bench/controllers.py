@@ -140,7 +140,7 @@ def run_sim_position(ctrl, seconds, target):
         x = s.x
         st = ctrl.update(VehicleState(tuple(x[0:3]), tuple(x[3:6]), tuple(x[6:10]),
                                       tuple(x[10:13])), sp, DT)
-        if getattr(st, "nmpc_ran", False) and st.solve_ok:
+        if st.solved and st.solve_ok:
             solves.append(st.solve_time_s)
         fallback |= bool(getattr(st, "fallback", False))
         s.u[0:4] = st.motor_cmd
@@ -151,8 +151,10 @@ def run_sim_position(ctrl, seconds, target):
 
 def nmpc_section(seconds):
     rows, all_solves = [], []
-    cases = [("NMPC 12-state", lambda: NmpcCascade(AF, NmpcParams(budget_ms=1e3))),
-             ("NMPC 6-state", lambda: NmpcCascade(AF, NmpcParams(budget_ms=1e3, states=6))),
+    clock = time.perf_counter     # the solves' own wall time, as the vehicle's watchdog
+    cases = [("NMPC 12-state", lambda: NmpcCascade(AF, NmpcParams(budget_ms=1e3), clock=clock)),
+             ("NMPC 6-state",
+              lambda: NmpcCascade(AF, NmpcParams(budget_ms=1e3, states=6), clock=clock)),
              ("cascaded PID (#3)", lambda: CascadedPid(AF))]
     for axis, target, label in ((0, (1.0, 0.0, -10.0), "x +1 m"),
                                 (2, (0.0, 0.0, -11.0), "altitude +1 m")):

@@ -35,7 +35,8 @@ TICK_S = DT
 
 
 def nmpc_solve_times_s(seconds: float) -> np.ndarray:
-    _, _, solves, _ = run_sim_position(NmpcCascade(AF, NmpcParams(budget_ms=1e3)), seconds,
+    nmpc = NmpcCascade(AF, NmpcParams(budget_ms=1e3), clock=time.perf_counter)
+    _, _, solves, _ = run_sim_position(nmpc, seconds,
                                        (1.0, 0.0, -10.0))
     return solves
 

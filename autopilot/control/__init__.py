@@ -17,9 +17,14 @@ from .rate_control import RateControl, RateControlParams, RateControlStatus
 
 # QS_CTRL's values, in order (registry.py builds them; the launcher names them).
 CONTROLLER_NAMES = ("pid", "composite", "nmpc")
+# One interface for them all: ``reset()``, ``update(state, setpoint, dt_s, landed, armed)``
+# and ``status()``; the status every update returns has at least these fields (NaN where a
+# controller has no such value: the NMPC's torque, the PID's solve time).
+CONTROLLER_FIELDS = ("motor_cmd", "armed", "landed", "thrust_sp_n", "torque_sp_frd_nm",
+                     "solved", "solve_time_s")
 
 __all__ = [
-    "CONTROLLER_NAMES",
+    "CONTROLLER_NAMES", "CONTROLLER_FIELDS",
     "AttitudeControl", "AttitudeControlParams", "AttitudeControlStatus",
     "CascadedPid", "CascadeGains", "CascadeParams", "CascadeStatus", "TrajectorySetpoint",
     "VehicleState", "Mixer", "MixerParams", "MixerStatus", "effectiveness_matrix",

@@ -71,6 +71,19 @@ class CascadeStatus:
     torque_sp_frd_nm: tuple
     mixer: MixerStatus
 
+    # The fields every flight controller's status has (autopilot.control.CONTROLLER_FIELDS):
+    @property
+    def thrust_sp_n(self) -> float:
+        return self.mixer.thrust_sp_n
+
+    @property
+    def solved(self) -> bool:     # no optimiser here
+        return False
+
+    @property
+    def solve_time_s(self) -> float:
+        return math.nan
+
 
 @dataclass(frozen=True, slots=True)
 class AttitudeOverride:

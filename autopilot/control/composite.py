@@ -508,6 +508,14 @@ class CompositeCascadeStatus:
         """(altitude, roll, pitch, yaw) active branch codes (BRANCH_*)."""
         return self.composite.branches
 
+    @property
+    def solved(self) -> bool:     # the DMC's plan is a matrix product, not a solve
+        return False
+
+    @property
+    def solve_time_s(self) -> float:
+        return math.nan
+
 
 class CompositeCascade:
     """Position loop (#3) → seed 000 composite on altitude/roll/pitch/yaw → mixer.

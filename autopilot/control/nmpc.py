@@ -46,15 +46,16 @@ as well as 0.04 s (rise 1.32 s, 1.5 % overshoot); at seed 002's 0.1 s (with its 
 attitude, sampled far slower than its 30 ms actuator, lets the altitude drift 0.6 m in 6 s.
 50 Hz remains possible (the solve fits), it just flies worse with N = 18.
 
-Watchdog (``NmpcCascade``): each solve's wall time is measured (``clock``, injectable, only for
-this) and compared with QS_NMPC_BUDGET; a failed solve (QP failure, non-finite result) or an
-over-budget one switches to the cascaded PID (fallback = True) and queues a STATUSTEXT line.
-The NMPC is retried after QS_NMPC_RETRY seconds (0 = only after disarming).
+Watchdog (``NmpcCascade``): each solve's wall time is measured with the ``clock`` its owner
+passes in (the autopilot node gives its performance counter; none given: solve times are NaN
+and only failed solves count) and compared with QS_NMPC_BUDGET; a failed solve (QP failure,
+non-finite result) or an over-budget one switches to the cascaded PID (fallback = True) and
+queues a STATUSTEXT line. The NMPC is retried after QS_NMPC_RETRY seconds (0 = only after
+disarming).
 """
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -169,7 +170,7 @@ class NmpcSolver:
     """Gauss–Newton single-shooting NMPC (pure apart from timing the solve with ``clock``)."""
 
     def __init__(self, airframe: Airframe, params: NmpcParams | None = None,
-                 clock=time.perf_counter):
+                 clock=None):
         self.airframe = airframe
         self.clock = clock
         self.t_max_n = airframe.max_rotor_thrust_n
@@ -269,6 +270,10 @@ class NmpcSolver:
             prev = blk
         return out
 
+    def _since(self, t0: float) -> float:
+        """Wall time since ``t0`` on the owner's clock (NaN without one)."""
+        return self.clock() - t0 if self.clock is not None else math.nan
+
     def solve(self, x0, x_ref, u_prev_n, weight_mask=None, x_ref_d1=None,
               x_ref_d2=None) -> NmpcResult:
         """Plan from state ``x0`` towards ``x_ref`` (12-vectors; x_ref's yaw within π of x0's),
@@ -276,7 +281,7 @@ class NmpcSolver:
         e.g. the position of an axis that is only velocity-controlled. ``x_ref_d1`` and
         ``x_ref_d2`` (12-vectors, default 0) preview a moving reference: at the horizon's
         step j, t = (j+1)·Ts ahead, it is x_ref + t·d1 + t²/2·d2."""
-        t0 = self.clock()
+        t0 = self.clock() if self.clock is not None else math.nan
         p = self._p
         lo, hi, d = p.thrust_min_n, self.t_max_n, self._du_max
         u_prev = np.clip(np.asarray(u_prev_n, dtype=float), lo, hi)
@@ -322,13 +327,13 @@ class NmpcSolver:
         plan = uu.reshape(nc, N_U)
         # warm start: the plan shifted by one sample (blocks move up, the last is repeated)
         self._guess = np.concatenate([uu[N_U:], uu[-N_U:]]) if nc > 1 else uu.copy()
-        return NmpcResult(True, plan[0].copy(), plan, self.clock() - t0, it, cost, "")
+        return NmpcResult(True, plan[0].copy(), plan, self._since(t0), it, cost, "")
 
     def _fail(self, t0, message: str, it: int = 0) -> NmpcResult:
         self.reset()
         nan4 = np.full(N_U, math.nan)
         return NmpcResult(False, nan4, np.full((self._p.control_horizon, N_U), math.nan),
-                          self.clock() - t0, it, math.nan, message)
+                          self._since(t0), it, math.nan, message)
 
 
 ACTIVE_NMPC, ACTIVE_PID = 0, 1
@@ -352,6 +357,15 @@ class NmpcCascadeStatus:
     cascade: CascadeStatus | None   # the PID's status when it flew this call
     pid_reason: str = ""         # why the PID flies: "ground", "landing", "fallback" ("": NMPC)
 
+    @property
+    def solved(self) -> bool:
+        return self.nmpc_ran
+
+    @property
+    def torque_sp_frd_nm(self) -> tuple:
+        """The PID's torque when it flew; the NMPC plans rotor thrusts, no torque (NaN)."""
+        return self.cascade.torque_sp_frd_nm if self.cascade is not None else (math.nan,) * 3
+
 
 class NmpcCascade:
     """NMPC in flight, the cascaded PID on the ground and as watchdog fallback.
@@ -364,7 +378,7 @@ class NmpcCascade:
     ``fallback`` to share an existing ``CascadedPid`` (e.g. the node's)."""
 
     def __init__(self, airframe: Airframe | None = None, params: NmpcParams | None = None,
-                 fallback: CascadedPid | None = None, clock=time.perf_counter):
+                 fallback: CascadedPid | None = None, clock=None):
         af = airframe if airframe is not None else load_airframe()
         self.airframe = af
         self.cascade = fallback if fallback is not None else CascadedPid(af)

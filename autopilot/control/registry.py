@@ -43,8 +43,10 @@ class ControllerReport:
 
 
 class ControllerRegistry:
-    def __init__(self, cascade: CascadedPid):
+    def __init__(self, cascade: CascadedPid, clock=None):
+        """``clock``: the NMPC watchdog's wall clock (autopilot.control.nmpc), its owner's."""
         self.cascade = cascade
+        self._clock = clock
         self.selected = "pid"
         self._built: dict[str, object] = {"pid": cascade}
         self._composite_params = CompositeParams()
@@ -113,7 +115,8 @@ class ControllerRegistry:
             ctrl = CompositeCascade(self.cascade.airframe, self._composite_params,
                                     self._dmc_params, position_control=self.cascade.position)
         else:
-            ctrl = NmpcCascade(self.cascade.airframe, self._nmpc_params, fallback=self.cascade)
+            ctrl = NmpcCascade(self.cascade.airframe, self._nmpc_params, fallback=self.cascade,
+                               clock=self._clock)
         self._built[name] = ctrl
         return ctrl
 
@@ -145,8 +148,7 @@ class ControllerRegistry:
         (``flies``; then the report says so: selected X, flying pid)."""
         self.status = st
         self._pid_flew = self.selected != "pid"     # the selected one takes over from this
-        self.report = ControllerReport(self.selected, "pid", "", (), math.nan,
-                                       st.mixer.thrust_sp_n)
+        self.report = ControllerReport(self.selected, "pid", "", (), math.nan, st.thrust_sp_n)
 
     def take_events(self) -> list[str]:
         n = self._built.get("nmpc")
@@ -169,16 +171,13 @@ class ControllerRegistry:
         if self.selected == "nmpc":
             flying = "nmpc" if st.active == ACTIVE_NMPC else "pid"
             return ControllerReport("nmpc", flying, "", (), st.solve_time_s, st.thrust_sp_n)
-        return ControllerReport("pid", "pid", "", (), nan, st.mixer.thrust_sp_n)
+        return ControllerReport("pid", "pid", "", (), nan, st.thrust_sp_n)
 
 
 def _last_outputs(st) -> tuple[tuple, float]:
-    """(torque N·m FRD, collective thrust N) of any controller's status."""
-    thrust = getattr(st, "thrust_sp_n", None)
-    if thrust is None:                                      # the cascaded PID: what it flew
-        thrust = st.mixer.thrust_sp_n                       # (an attitude target's thrust)
-    torque = getattr(st, "torque_sp_frd_nm", None)
-    if torque is None:                                      # the NMPC: its PID, if it flew
-        cascade = getattr(st, "cascade", None)
-        torque = cascade.torque_sp_frd_nm if cascade is not None else (0.0, 0.0, 0.0)
-    return torque, thrust
+    """(torque N·m FRD, collective thrust N) of any controller's status (CONTROLLER_FIELDS);
+    no torque (the NMPC flying itself): none carried over."""
+    torque = st.torque_sp_frd_nm
+    if not all(math.isfinite(v) for v in torque):
+        torque = (0.0, 0.0, 0.0)
+    return torque, st.thrust_sp_n

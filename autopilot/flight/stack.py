@@ -54,14 +54,16 @@ FRAME_MISMATCH = 0.2
 
 class FlightStack:
     def __init__(self, af, mission_store, events: FlightEvents | None = None,
-                 configure=None):
+                 configure=None, solver_clock=None):
         """``af``: the airframe (quadsitl.airframe); ``mission_store``: the mission, fence and
         rally lists it flies (autopilot.mission.MissionStore); ``configure(store)``: sets
-        stored and start-up parameter values before the components are built from them."""
+        stored and start-up parameter values before the components are built from them;
+        ``solver_clock``: the wall clock the NMPC's watchdog times its solves with (none:
+        only failed solves hand over)."""
         self.af = af
         self.events = events if events is not None else FlightEvents()
         self.cascade = CascadedPid(af, compiled=True)
-        self.controllers = ControllerRegistry(self.cascade)
+        self.controllers = ControllerRegistry(self.cascade, solver_clock)
         self.store = build_param_store(self.cascade)
         self.defaults = self.store.values()
         if configure is not None:

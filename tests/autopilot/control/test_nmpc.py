@@ -3,6 +3,7 @@ blocking, a 1 m step on the simulator's dynamics, and the watchdog falling back 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -62,7 +63,7 @@ def test_six_state_cost_drops_velocities_and_rates():
 
 def test_plan_is_blocked_after_the_control_horizon_and_within_bounds():
     p = NmpcParams()
-    s = NmpcSolver(AF, p)
+    s = NmpcSolver(AF, p, clock=time.perf_counter)
     x0 = np.zeros(12)
     ref = np.zeros(12)
     ref[0] = 1.0
@@ -94,7 +95,8 @@ def stepper():
 
 def test_nmpc_flies_a_1m_step_on_the_simulator(stepper):
     hover_at(stepper)
-    c = NmpcCascade(AF, NmpcParams(budget_ms=1000.0))     # judged on control, not CPU load
+    # judged on control, not CPU load (the solves timed all the same)
+    c = NmpcCascade(AF, NmpcParams(budget_ms=1000.0), clock=time.perf_counter)
     log, sts = fly(stepper, c, TrajectorySetpoint(pos_ned_m=(1.0, 0.0, -10.0), yaw_rad=0.0), 5.0)
     assert all(st.active == ACTIVE_NMPC and not st.fallback for st in sts)
     assert abs(log[-1, 0] - 1.0) < 0.03
@@ -137,9 +139,17 @@ def test_watchdog_falls_back_to_the_pid_when_a_solve_exceeds_the_budget(stepper)
 
 def test_a_tiny_budget_trips_the_watchdog_with_the_real_clock(stepper):
     hover_at(stepper)
-    c = NmpcCascade(AF, NmpcParams(budget_ms=0.0))
+    c = NmpcCascade(AF, NmpcParams(budget_ms=0.0), clock=time.perf_counter)
     st = c.update(state_of(stepper), TrajectorySetpoint(pos_ned_m=(0.0, 0.0, -10.0)), DT)
     assert st.fallback and st.message.startswith("NMPC fallback: solve")
+
+
+def test_without_a_clock_no_solve_is_over_budget_and_its_time_is_unknown(stepper):
+    """The watchdog's clock is its owner's: none given, only a failed solve hands over."""
+    hover_at(stepper)
+    c = NmpcCascade(AF, NmpcParams(budget_ms=0.0))
+    st = c.update(state_of(stepper), TrajectorySetpoint(pos_ned_m=(0.0, 0.0, -10.0)), DT)
+    assert st.nmpc_ran and st.solve_ok and not st.fallback and math.isnan(st.solve_time_s)
 
 
 def test_a_failed_solve_trips_the_watchdog(stepper):
@@ -166,7 +176,7 @@ def test_nmpc_is_retried_after_the_retry_time(stepper):
 
 def test_on_the_ground_the_pid_flies_and_disarming_clears_the_fallback(stepper):
     hover_at(stepper)
-    c = NmpcCascade(AF, NmpcParams(budget_ms=0.0))
+    c = NmpcCascade(AF, NmpcParams(budget_ms=0.0), clock=time.perf_counter)
     sp = TrajectorySetpoint(pos_ned_m=(0.0, 0.0, -10.0))
     st = c.update(state_of(stepper), sp, DT, landed=True)
     assert st.active == ACTIVE_PID and not st.fallback and not st.nmpc_ran
