@@ -23,29 +23,36 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
-from autopilot import standard_modes, telemetry
 from autopilot.commander import Outcome, Result
-from autopilot.commands import PX4_VERSION, CommandHandler
 from autopilot.control.registry import CONTROLLER_NAMES
 from autopilot.flight.events import FlightEvents
 from autopilot.flight.stack import FlightStack
 from autopilot.flight_recording import FlightRecording
-from autopilot.gcs_messages import GcsMessages
 from autopilot.flightlog.recorder import LOG_QUEUE_ITEMS
 from autopilot.hal import KIND_BATTERY, KIND_GNSS, KIND_IMU, KIND_RESTART, KIND_TRUTH, Hal
 from autopilot.hal.clock import KIND_CLOCK_JUMP
 from autopilot.hal.link_watch import SensorLinkWatch
 from autopilot.hal.mavlink_hil import MavlinkHil
-from autopilot.link_health import RxReport
+from autopilot.mavlink import standard_modes, telemetry
+from autopilot.mavlink.commands import PX4_VERSION, CommandHandler
+from autopilot.mavlink.gcs_messages import GcsMessages
+from autopilot.mavlink.link_health import RxReport
+from autopilot.mavlink.param_protocol import ParamProtocol
+from autopilot.mavlink.snapshot import SnapshotBuilder
+from autopilot.mavlink.streams import (
+    API_RATES_HZ,
+    BUILDERS,
+    GCS_RATES_HZ,
+    MSG_IDS,
+    SIM_RATES_HZ,
+    Stream,
+)
 from autopilot.mission import MissionProtocol, MissionStore, MissionStoreError
-from quadsitl.modes import FlightMode
 from autopilot.param_file import ParamFile
-from autopilot.param_protocol import ParamProtocol
-from autopilot.snapshot import SnapshotBuilder
-from autopilot.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ, MSG_IDS, SIM_RATES_HZ, Stream
 from quadsitl import mission_item as mi
 from quadsitl.airframe import load_airframe
 from quadsitl.mavlink_udp import MavlinkUdp
+from quadsitl.modes import FlightMode
 from quadsitl.paramspec import ParamError
 from quadsitl.perf import PerfSamples, budget_row
 from quadsitl.signing import KeyStore, Signing, SigningKeyError

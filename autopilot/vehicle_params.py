@@ -81,7 +81,7 @@ class LandDetectorParams:
 
 @dataclass(frozen=True)
 class TelemetryParams:
-    """The node's telemetry streams (autopilot.streams)."""
+    """The node's telemetry streams (autopilot.mavlink.streams)."""
     api_wall_cap: float = param("QS_TLM_API_WCAP", 4.0, 0.0, 1000.0, "",
                                 "API link default streams: at most this × their rate per wall "
                                 "second at high speed factors (0 = no cap)")

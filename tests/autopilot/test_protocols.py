@@ -7,7 +7,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from autopilot import ftp_server
+from autopilot.mavlink import ftp_server
 from quadsitl.modes import FlightMode
 from quadsitl import mavlink_fast
 from tests.stack import MAV, Vehicle

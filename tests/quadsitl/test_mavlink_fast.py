@@ -205,8 +205,8 @@ def test_a_queued_fast_message_takes_one_sequence_number_as_a_pymavlink_one_does
 
 def test_every_telemetry_stream_and_common_reply_packs_as_pymavlink_packs_it():
     # MavlinkUdp.queue sends pymavlink messages through codec_for: byte for byte the same
-    from autopilot.streams import BUILDERS
-    from tests.autopilot.test_telemetry import snapshot
+    from autopilot.mavlink.streams import BUILDERS
+    from tests.autopilot.mavlink.test_telemetry import snapshot
     snap = snapshot(time_us=123_456_000)
     msgs = [b(snap) for b in BUILDERS.values()]
     msgs += [mavlink2.MAVLink_command_ack_message(400, 0, 0, 0, 255, 190),

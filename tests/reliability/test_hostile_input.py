@@ -14,7 +14,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as MAV
 
-from autopilot.link_health import NAMES
+from autopilot.mavlink.link_health import NAMES
 from quadsitl.flightlog.reader import read_log
 from tests.reliability import hostile
 from tests.conftest import free_instance

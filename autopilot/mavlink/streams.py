@@ -22,7 +22,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import telemetry
+from autopilot.mavlink import telemetry
 
 
 BUILDERS = {

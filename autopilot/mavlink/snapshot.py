@@ -6,7 +6,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import telemetry
+from autopilot.mavlink import telemetry
 from quadsitl.rotation import euler_from_quat
 
 NAN3 = (float("nan"),) * 3

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.param_protocol import ParamProtocol, decode_value, encode_value
+from autopilot.mavlink.param_protocol import ParamProtocol, decode_value, encode_value
 from quadsitl.paramspec import ParamStore, param
 
 

@@ -6,9 +6,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import telemetry
+from autopilot.mavlink import telemetry
 from quadsitl.modes import FlightMode
-from autopilot.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ
+from autopilot.mavlink.streams import API_RATES_HZ, BUILDERS, GCS_RATES_HZ
 
 
 def snapshot(**changes) -> telemetry.Snapshot:

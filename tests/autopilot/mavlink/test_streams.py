@@ -6,9 +6,9 @@ import socket
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.streams import Stream
+from autopilot.mavlink.streams import Stream
 from quadsitl.mavlink_udp import MavlinkUdp
-from tests.autopilot.test_telemetry import snapshot
+from tests.autopilot.mavlink.test_telemetry import snapshot
 
 
 class WallClock:

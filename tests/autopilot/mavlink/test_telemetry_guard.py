@@ -6,9 +6,9 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import telemetry
+from autopilot.mavlink import telemetry
 from quadsitl.modes import FlightMode
-from autopilot.streams import GCS_RATES_HZ, Stream
+from autopilot.mavlink.streams import GCS_RATES_HZ, Stream
 from quadsitl.mavlink_fast import HIL_ACTUATOR_CONTROLS
 from quadsitl.mavlink_udp import MavlinkUdp
 

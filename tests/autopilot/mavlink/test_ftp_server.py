@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot import ftp_server as ftp
+from autopilot.mavlink import ftp_server as ftp
 
 
 def answer(opcode: int, seq: int = 7, session: int = 3, data: bytes = b""):

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import ftp_server, link_guard, telemetry
+from autopilot.mavlink import ftp_server, link_guard, telemetry
 from quadsitl.mavlink_udp import MavlinkUdp
 from quadsitl.signing import SigningKeyError
 
