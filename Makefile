@@ -34,8 +34,8 @@ test: bytecode
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder $(PYTEST_ARGS)
 
-# The seeds' experiments as SITL flights: experiments_out/report.md and its PNGs.
-# EXPERIMENTS_ARGS=--quick for the short version, --only seed002 for one seed.
+# The source papers' experiments as SITL flights: experiments_out/report.md and its PNGs.
+# EXPERIMENTS_ARGS=--quick for the short version, --only nmpc_vs_pid for one paper.
 experiments: bytecode
 	$(BIN)/python -m gcs_scripts.experiments --out experiments_out $(EXPERIMENTS_ARGS)
 

@@ -1,19 +1,20 @@
-"""Seed 000 / seed 002 controllers side by side: step metrics and NMPC solve times.
+"""The predictive-PID paper's and the NMPC chapter's controllers side by side (composite_pid,
+nmpc_vs_pid): step metrics and NMPC solve times.
 
-1. The seed-000 linear pitch channel G(s) = 1/(I_y·s²·(τs+1)) (I_y, τ from the airframe file;
-   the input is the pitch torque in N·m, see autopilot/control/channel_models.py), simulated
-   exactly at the 250 Hz IMU rate: a 10° pitch step with PID only, DMC ("MPC") only and the
-   composite, plus seed 000's two disturbance tests at t = 5 s — the setpoint 10° → 8°, and a
-   step disturbance "of magnitude 1": 1° on the measured angle (the seed's units are degrees),
-   and, because a real vehicle is disturbed by torques, 0.05 N·m on the input.
+1. The predictive-PID paper's linear pitch channel G(s) = 1/(I_y·s²·(τs+1)) (I_y, τ from the
+   airframe file; the input is the pitch torque in N·m, see autopilot/control/channel_models.py),
+   simulated exactly at the 250 Hz IMU rate: a 10° pitch step with PID only, DMC ("MPC") only and
+   the composite, plus the predictive-PID paper's two disturbance tests at t = 5 s — the setpoint
+   10° → 8°, and a step disturbance "of magnitude 1": 1° on the measured angle (the paper's units
+   are degrees), and, because a real vehicle is disturbed by torques, 0.05 N·m on the input.
 2. The same on the simulator's full nonlinear dynamics (simulator/dynamics.py Stepper, in
    process, no UDP): the composite's attitude/altitude controller flies the vehicle at 10 m, the
    pitch setpoint steps to 10°; the PX4-structured cascade's attitude + rate loops (#3) fly the
    same step for reference. The disturbance there is an external pitch torque (0.05 N·m).
-3. NMPC (seed 002) on the simulator: 1 m steps in x and in altitude, 12-state and 6-state
+3. The NMPC chapter's NMPC on the simulator: 1 m steps in x and in altitude, 12-state and 6-state
    costs, the cascaded PID for reference; solve time p50 / p99 / max at horizon 18.
 
-Metrics (quadsitl/step_metrics.py, seed 002's definitions): rise time to 90 %, overshoot %,
+Metrics (quadsitl/step_metrics.py, the NMPC chapter's definitions): rise time to 90 %, overshoot %,
 settling time into ±2 % of the step (NaN: not settled), steady-state error (mean of the last
 second), ITAE. Usage: python bench/controllers.py [--quick]
 """
@@ -33,8 +34,9 @@ sys.path.insert(0, REPO)
 from autopilot.control.cascade import CascadedPid, TrajectorySetpoint, VehicleState  # noqa: E402
 from autopilot.control.composite import MODE_PID  # noqa: E402
 from autopilot.control.nmpc import NmpcCascade, NmpcParams  # noqa: E402
-# The seed-000 channel models and laws live in the experiments package (shared with the report).
-from gcs_scripts.experiments.pitch_models import (AF, DEG, DT, MODES, SEED_000,  # noqa: E402,F401
+# The predictive-PID paper's channel models and laws live in the experiments package (shared
+# with the report).
+from gcs_scripts.experiments.pitch_models import (AF, DEG, DT, MODES, PAPER_CLAIMS,  # noqa: E402,F401
                                                   CascadeAttitude, CompositeAttitude,
                                                   airborne_stepper, pitch_channel, run_linear,
                                                   run_sim_pitch)
@@ -71,13 +73,13 @@ def linear_section(seconds):
     sp10 = 10.0 * DEG
     rows = []
     cases = [(name, lambda m=mode: pitch_channel(m)) for name, mode in MODES]
-    cases.append(("PID, seed gains 1.2/0.5/0.1", lambda: pitch_channel(MODE_PID, 1.2, 0.5, 0.1)))
+    cases.append(("PID, paper gains 1.2/0.5/0.1", lambda: pitch_channel(MODE_PID, 1.2, 0.5, 0.1)))
     for name, make in cases:
         t, y = run_linear(make(), seconds, lambda t: sp10)
         rows.append(step_row(name, t, y / DEG, 10.0, y0=0.0,
-                             extra=[SEED_000.get(name, "")]))
-    table("1a. seed-000 linear pitch channel G(s) = 1/(0.018 s² (0.03 s + 1)), 10° step",
-          STEP_HEADER + ["seed 000 claims (overshoot, settling, ss error)"], rows)
+                             extra=[PAPER_CLAIMS.get(name, "")]))
+    table("1a. composite_pid: linear pitch channel G(s) = 1/(0.018 s² (0.03 s + 1)), 10° step",
+          STEP_HEADER + ["paper claims (overshoot, settling, ss error)"], rows)
 
     rows = []
     for name, mode in MODES:
@@ -96,7 +98,7 @@ def linear_section(seconds):
                          "composite within 0.3 s" if name == "composite" else ""])
     table("1c. step disturbance at t = 5 s (recovery = back within ±0.2° for good)",
           ["disturbance", "controller", "peak dev", "recovery s", "|error| at 10 s",
-           "seed 000 claim"], rows)
+           "paper claim"], rows)
 
 
 # -- 2. full simulator --------------------------------------------------------------------
@@ -109,9 +111,9 @@ def sim_section(seconds):
     for name, make in laws:
         t, y, cost = run_sim_pitch(make(), seconds, lambda t: sp10)
         rows.append(step_row(name, t, y / DEG, 10.0, y0=0.0,
-                             extra=[f"{cost * 1e6:.0f}", SEED_000.get(name, "")]))
+                             extra=[f"{cost * 1e6:.0f}", PAPER_CLAIMS.get(name, "")]))
     table("2a. full simulator dynamics (Stepper, 250 Hz), 10° pitch step at 10 m",
-          STEP_HEADER + ["µs/update", "seed 000 claims"], rows)
+          STEP_HEADER + ["µs/update", "paper claims"], rows)
     rows = []
     for name, make in laws:
         t, y, _ = run_sim_pitch(make(), 10.0, lambda t: sp10 if t < 5.0 else 8.0 * DEG)
@@ -171,7 +173,7 @@ def nmpc_section(seconds):
             else:
                 row.append("")
             rows.append(row)
-    table("3a. NMPC (seed 002, N = 18, NC = 2, Ts = 0.04 s) on the full simulator",
+    table("3a. nmpc_vs_pid: NMPC (N = 18, NC = 2, Ts = 0.04 s) on the full simulator",
           POS_HEADER + ["max cross-axis", "solve ms p50/p99/max"], rows)
     sol = np.concatenate(all_solves) * 1e3
     p = NmpcParams()
@@ -181,7 +183,7 @@ def nmpc_section(seconds):
           f"p99 {np.percentile(sol, 99):.2f} ms, max {sol.max():.2f} ms; "
           f"{int((sol > p.budget_ms).sum())} over the {p.budget_ms:.0f} ms budget "
           f"(target p99 ≤ 10 ms)")
-    print("    seed 002 claims: 12-state NMPC overshoots z by 19.32 % and y by 4.67 %; "
+    print("    the chapter claims: 12-state NMPC overshoots z by 19.32 % and y by 4.67 %; "
           "the 6-state NMPC lags the reference by ≈ 1.33 s")
 
 

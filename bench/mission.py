@@ -3,7 +3,7 @@
 Takeoff to 10 m, two laps of a 50 m × 30 m rectangle (the second by DO_JUMP), a 15 s loiter
 over home, land: climbs, cruise legs at MPC_XY_CRUISE, corners, a hover and a descent, so
 every controller's cascade and the whole mission executor are in the figures. It lives here
-rather than in mission_files/, whose contents are exactly what make_seed_missions writes.
+rather than in mission_files/, whose contents are exactly what make_paper_missions writes.
 The file is generated: ``python bench/mission.py [--out PATH]`` rewrites it; the bench test
 checks the committed file is what this writes.
 
@@ -19,7 +19,7 @@ import sys
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
-from gcs_scripts.make_seed_missions import PX4_DEFAULT_HOME  # noqa: E402
+from gcs_scripts.make_paper_missions import PX4_DEFAULT_HOME  # noqa: E402
 from gcs_scripts.mission_file import read_mission_file, write_mission_file  # noqa: E402
 from gcs_scripts.mission_plan import MissionPlan  # noqa: E402
 from quadsitl import mission_item as mi  # noqa: E402

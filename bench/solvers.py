@@ -2,12 +2,12 @@
 autopilot flies (no UDP), each set against the period it runs at and the 4 ms sensor tick it
 must fit inside (the node is one thread):
 
-- NMPC (seed 002, autopilot/control/nmpc.py, default parameters but a 1 s budget so no solve
-  hands over to the PID mid-record): a 1 m step in x from hover at 10 m on the simulator's
+- NMPC (the NMPC chapter's, autopilot/control/nmpc.py, default parameters but a 1 s budget so no
+  solve hands over to the PID mid-record): a 1 m step in x from hover at 10 m on the simulator's
   full dynamics — bench/controllers.py's section 3 case; every solve's own clock.
-- DMC (seed 000, autopilot/control/dmc.py) as the composite builds it for the pitch channel,
-  DMC-only, on the exact linear pitch channel: a 10° step, which drives the torque into its
-  bound so the QP (QS_DMC_QP 1: only when a bound binds) runs too; the channel update timed
+- DMC (the predictive-PID paper's, autopilot/control/dmc.py) as the composite builds it for the
+  pitch channel, DMC-only, on the exact linear pitch channel: a 10° step, which drives the torque
+  into its bound so the QP (QS_DMC_QP 1: only when a bound binds) runs too; the channel update timed
   at each sample the DMC planned in.
 
 Usage: python bench/solvers.py [--quick]

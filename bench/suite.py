@@ -156,8 +156,8 @@ def codec_rows(quick: bool) -> list[dict]:
 def solver_rows(quick: bool) -> list[dict]:
     f = solver_figures(quick)
     rows = []
-    for name, label in (("nmpc", "NMPC solve (seed 002, N = 18)"),
-                        ("dmc", "DMC plan, pitch channel (seed 000)")):
+    for name, label in (("nmpc", "NMPC solve (nmpc_vs_pid, N = 18)"),
+                        ("dmc", "DMC plan, pitch channel (composite_pid)")):
         s = f[name]
         rows.append(row("solvers", f"{label}, {s['n']} solves, every {s['period_ms']:g} ms",
                         [s["p50_ms"], s["p99_ms"]], "ms p50/p99", f"{f['tick_ms']:g} ms tick",

@@ -1,7 +1,7 @@
 """``python -m gcs_scripts.analyze LOG.mcap [--out DIR]``: what a flight did, in numbers and plots.
 
 From a flight log (the autopilot's MCAP, a truncated one too) or, with ``--connect URL
---duration S``, from live telemetry: step-response metrics (seed 002's rise time, overshoot,
+--duration S``, from live telemetry: step-response metrics (the NMPC chapter's rise time, overshoot,
 settling time, steady-state error, ITAE — quadsitl.step_metrics), cross-track error against
 the planned path, the mission timeline, and PNG plots (flight_plots.py). ``--out DIR`` gets
 the plots and ``analysis.json``; the summary is printed either way.

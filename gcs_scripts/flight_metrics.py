@@ -3,7 +3,7 @@
 Steps: per axis of the position setpoint, a *move* is a change between two holds (the setpoint
 constant for at least ``min_hold_s``) of at least ``min_step_m``; an instantaneous jump is the
 textbook step, a ramp between holds (a mission leg) is measured the same way from the moment
-the setpoint starts moving. The metrics are seed 002's (quadsitl.step_metrics), computed on
+the setpoint starts moving. The metrics are the NMPC chapter's (quadsitl.step_metrics), computed on
 the ground truth where the log has it (what the vehicle really did), else on the estimate.
 
 Tracking: cross-track distance from the planned path — the polyline through the mission

@@ -3,9 +3,10 @@
 The experiments (``gcs_scripts.experiments``) fly their manoeuvres through this module:
 
 * **Reference paths** (pure): functions of time since the start of a manoeuvre giving the
-  position, velocity and acceleration to fly (``PathPoint``) — seed 001's square, cross,
-  lemniscate and circle, seed 002's circle and figure-eight x = 5 sin(0.5 t), y = 3.5 sin(t).
-  Velocity and acceleration go out as feed-forward, as a trajectory generator would send.
+  position, velocity and acceleration to fly (``PathPoint``) — the quadrotor modelling paper's
+  square, cross, lemniscate and circle, the NMPC chapter's circle and figure-eight x = 5 sin(0.5 t),
+  y = 3.5 sin(t). Velocity and acceleration go out as feed-forward, as a trajectory generator would
+  send.
 * **The sender** (``ScriptedFlight``): SET_POSITION_TARGET_LOCAL_NED / SET_ATTITUDE_TARGET in
   OFFBOARD, computed from the *simulated* time (the simulator's ground truth on the control
   link carries it) and sent whenever simulated time has moved on by ``update_period_s`` or
@@ -102,7 +103,8 @@ def circle_path(radius_m: float, omega_radps: float, laps: float, alt_m: float,
 
 def figure_eight_path(periods: float, alt_m: float, ax_m: float = 5.0, ay_m: float = 3.5,
                       omega_radps: float = 1.0, name: str = "figure-eight") -> Path:
-    """Seed 002's infinity sign: north = 5 sin(0.5 t), east = 3.5 sin(t); one period is 4π s."""
+    """The NMPC chapter's infinity sign: north = 5 sin(0.5 t), east = 3.5 sin(t); one period
+    is 4π s."""
     duration = 4.0 * math.pi * periods / omega_radps
 
     def at(t_s: float) -> PathPoint:
@@ -137,7 +139,7 @@ def lemniscate_path(a_m: float, period_s: float, alt_m: float, name: str = "lemn
 
 def polyline_path(points_ne_m, speed_mps: float, alt_m: float, name: str = "polyline") -> Path:
     """Straight legs through ``points_ne_m`` at constant speed: the velocity feed-forward
-    jumps at each corner, the "suddenly changed reference" of seed 001."""
+    jumps at each corner, the "suddenly changed reference" of the quadrotor modelling paper."""
     pts = np.array([(n, e, -alt_m) for n, e in points_ne_m], dtype=float)
     legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     cum = np.concatenate(([0.0], np.cumsum(legs)))

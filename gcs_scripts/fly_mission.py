@@ -1,7 +1,7 @@
 """Fly a mission file from start to finish, as an operator would with a ground station:
 
     python -m gcs_scripts.fly_mission --connect udpout:127.0.0.1:18570 \\
-        mission_files/seed001_square.plan [--timeout 600] [--rtl-at-end]
+        mission_files/quadrotor_model_square.plan [--timeout 600] [--rtl-at-end]
 
 1. wait for the vehicle's HEARTBEAT;
 2. upload the mission (and the geofence and rally points if the file has any);

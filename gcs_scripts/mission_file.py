@@ -1,6 +1,6 @@
 """Read and write mission files: QGroundControl ``.plan`` (JSON) and ``QGC WPL 110`` text.
 
-    plan = read_mission_file("mission_files/seed001_square.plan")
+    plan = read_mission_file("mission_files/quadrotor_model_square.plan")
     write_mission_file(plan, "/tmp/square.waypoints")
 
 The format follows the file name (``.plan``; ``.waypoints``/``.txt``/``.mission``); other names

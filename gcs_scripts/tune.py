@@ -1,4 +1,4 @@
-"""Automatic gain tuning over real SITL flights (issue #8, seed 002's procedure):
+"""Automatic gain tuning over real SITL flights (issue #8, the NMPC chapter's procedure):
 
     python -m gcs_scripts.tune --method zn|ga|de --loops rollrate,pitchrate,z,roll \\
         [--out FILE.params] [--state STATE.json] [--report FILE.md] [--budget N] [--seed S]
@@ -9,7 +9,7 @@ For each loop:
 1. **Ziegler–Nichols**: I = D = 0 on the loop, P raised flight by flight (bracketing ×2, then
    geometric bisection; ``tuning.zn.UltimateGainSearch``) until a kick from the simulator
    (SIM_DIST_* for a few tens of ms) leaves a sustained oscillation (``tuning.oscillation``):
-   the ultimate gain Ku and period Tu, then seed 002's table for the ZN gains. The outer
+   the ultimate gain Ku and period Tu, then the NMPC chapter's table for the ZN gains. The outer
    loops (z, roll) are stable up to their parameters' maximum, so their Ku and Tu come from
    one relay-feedback flight instead (the vehicle's QS_RLY_* relay in place of P; Åström and
    Hägglund's method, autopilot/control/relay.py), and ZN gains beyond the bounds are clamped
@@ -216,7 +216,7 @@ def ziegler_nichols(run: Runner, loop: Loop, cond: dict, rule: str, quick: bool)
 
 
 def _zn_finish(loop: Loop, out: dict, rule: str) -> dict:
-    """Seed 002's table on Ku and Tu, as the parameters can fly it."""
+    """The NMPC chapter's table on Ku and Tu, as the parameters can fly it."""
     if loop.i is None and loop.d is None and rule != "p":
         out["notes"].append(f"{loop.name} has P only: rule P used instead of {rule.upper()}")
         out["rule"] = rule = "p"

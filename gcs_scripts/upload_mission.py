@@ -1,7 +1,7 @@
 """Upload a mission file to a vehicle (and optionally read it back):
 
     python -m gcs_scripts.upload_mission --connect udpout:127.0.0.1:18570 \\
-        mission_files/seed001_square.plan --download /tmp/on_vehicle.plan
+        mission_files/quadrotor_model_square.plan --download /tmp/on_vehicle.plan
 
 Exit status 0 on success, 1 if the vehicle refused (the MAV_MISSION_RESULT is printed) or did
 not answer, 2 for a bad file or command line.

@@ -1,6 +1,6 @@
-"""Step-response metrics with seed 002's definitions, on sampled responses (pure numpy).
+"""Step-response metrics with the NMPC chapter's definitions, on sampled responses (pure numpy).
 
-Seed 002 (performance characteristics of a PID/NMPC step response):
+The NMPC chapter (performance characteristics of a PID/NMPC step response):
 
 - rise time: the time taken to reach around 90–95 % of the desired setpoint — here the time from
   the step until the response first covers ``rise_frac`` (default 0.90) of the step;
@@ -8,12 +8,12 @@ Seed 002 (performance characteristics of a PID/NMPC step response):
 - settling time: the time taken to reach and stay within an acceptable range of the setpoint
   *indefinitely* — here ±``band`` (default 2 %) of the step size about the setpoint, from the step
   to the first sample after which every sample is inside; NaN if the record ends outside the
-  band or has been inside for less than ``min_hold_s`` (seed 002 reports "NAN" for a response
-  that never settles);
+  band or has been inside for less than ``min_hold_s`` (the NMPC chapter reports "NAN" for a
+  response that never settles);
 - steady-state error: the deviation that remains after the response reaches its steady state,
   setpoint minus final value, the final value being the mean over the last ``tail_s`` seconds;
 - ITAE: ∫ (t − t₀)·|w − y| dt from the step to the end of the record (trapezoidal rule), the
-  index seed 002's genetic-algorithm tuning minimises.
+  index the NMPC chapter's genetic-algorithm tuning minimises.
 
 ``t`` and ``y`` are equal-length sequences (``t`` increasing); ``t0`` is the time of the step,
 ``y0`` the value before it (default: ``y`` at ``t0``), ``setpoint`` the value after it. Samples

@@ -52,7 +52,7 @@ def _add_vehicle_options(p: argparse.ArgumentParser, speed_default: str) -> None
     p.add_argument("--instance", type=int, default=0, help="first vehicle instance (default 0)")
     p.add_argument("--controller", choices=list(CONTROLLER_NAMES), default="pid",
                    help="flight controller, the parameter QS_CTRL (default pid: PX4-structured "
-                        "cascaded PID; composite: seed 000's predictive-PID; nmpc: seed 002)")
+                        "cascaded PID; composite: predictive-PID composite; nmpc: nonlinear MPC)")
     p.add_argument("--airframe", default="quad_x_450",
                    help=f"airframe (bundled: {', '.join(available_airframes())})")
     p.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT",

@@ -5,14 +5,15 @@ body rates FRD (rad/s), rotor speeds (rad/s, PX4 motor order).
 Input u (17): motor commands [0, 1] (4), wind velocity NED (3, m/s), external force NED (3, N),
 external torque FRD (3, N·m), motor efficiency multipliers (4, 0 = failed rotor).
 
-Physics (seed 001 eq. (1)-(2) and seed 000, generalised to a full rigid body):
+Physics (the quadrotor modelling paper's eq. (1)-(2) and the predictive-PID paper, generalised to a
+full rigid body):
 - rotor i: commanded speed ω_max·sqrt(f·c_i² + (1−f)·c_i) (PX4's thrust model, f =
   ``rotor.thrust_model_factor``; f = 1, the default, is c_i·ω_max: speed linear in the command)
   with first-order lag τ; thrust T_i = e_i·b·ω_i² along −z_body, so the steady static thrust is
   T_max·(f·c_i² + (1−f)·c_i); drag torque e_i·d·ω_i² about +z_body for CCW rotors (−z for CW);
 - Euler's equation I·ω̇ = τ − ω×(I·ω) − ω×h_r − ḣ_r with h_r = J_r·Σ(−s_i·ω_i)·z_body the rotors'
-  angular momentum (s_i = +1 CCW: its spin vector points up, −z_body), which is seed 001's
-  gyroscopic term −(J_r/I_x)·θ̇·Ω, +(J_r/I_y)·φ̇·Ω with Ω = Σ(−s_i·ω_i);
+  angular momentum (s_i = +1 CCW: its spin vector points up, −z_body), which is the quadrotor
+  modelling paper's gyroscopic term −(J_r/I_x)·θ̇·Ω, +(J_r/I_y)·φ̇·Ω with Ω = Σ(−s_i·ω_i);
 - linear aerodynamic drag on the air-relative velocity in body axes, rotational damping;
 - gravity; four spring-damper feet with Coulomb-limited viscous friction on flat ground at
   NED z = 0, so the vehicle rests on its gear, cannot sink, and tips realistically.

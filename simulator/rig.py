@@ -1,8 +1,8 @@
 """A test stand that holds the vehicle at a pose until a release time.
 
-Seed 001 flies "hover to 1 m from an initial attitude of (0.2, 0.2, 0.2) rad"; its vehicle has
-no ground and starts in the air. Ours starts on its gear, so the simulator can start it held
-instead, like a hand or a gimbal stand: the vehicle sits at the pose (position and attitude)
+The quadrotor modelling paper flies "hover to 1 m from an initial attitude of (0.2, 0.2, 0.2) rad";
+its vehicle has no ground and starts in the air. Ours starts on its gear, so the simulator can start
+it held instead, like a hand or a gimbal stand: the vehicle sits at the pose (position and attitude)
 from t = 0, the autopilot boots, aligns and arms on it, and at SIM_RIG_REL (simulated time, set
 at start or in flight) the stand lets go.
 

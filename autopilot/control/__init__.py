@@ -2,9 +2,9 @@
 
 position_control → attitude_control → rate_control → mixer, composed by cascade.CascadedPid.
 
-The seeds' controllers (issue #5) are exported lazily, so importing this package does not
-import casadi: incremental_pid.IncrementalPid, dmc.Dmc, composite.CompositeCascade (seed 000's
-predictive-PID composite), nmpc.NmpcCascade (seed 002's NMPC with its PID watchdog).
+The source papers' controllers (issue #5) are exported lazily, so importing this package does not
+import casadi: incremental_pid.IncrementalPid, dmc.Dmc, composite.CompositeCascade (the
+predictive-PID paper's composite), nmpc.NmpcCascade (the NMPC chapter's NMPC with its PID watchdog).
 """
 from .attitude_control import AttitudeControl, AttitudeControlParams, AttitudeControlStatus
 from .cascade import (CascadedPid, CascadeGains, CascadeParams, CascadeStatus,

@@ -1,11 +1,12 @@
-"""Seed 000's decoupled channel models, their step responses, and an exact linear plant.
+"""The predictive-PID paper's decoupled channel models, their step responses, and an exact linear
+plant.
 
-Seed 000 linearises the quadrotor about hover into four independent channels (altitude, roll,
-pitch, yaw), each a double integrator behind a first-order motor lag:
+The predictive-PID paper linearises the quadrotor about hover into four independent channels
+(altitude, roll, pitch, yaw), each a double integrator behind a first-order motor lag:
 
     G(s) = K / (J·τ·s²·(τs + 1))          J = m (altitude), I_x, I_y (roll, pitch, × arm l), I_z
 
-The seed leaves K unspecified ("a gain"); K/τ is the DC gain of the actuator from the channel's
+The paper leaves K unspecified ("a gain"); K/τ is the DC gain of the actuator from the channel's
 input to the force or torque it produces. In this autopilot the channel inputs are physical —
 collective thrust in N (altitude) and body torque in N·m (roll, pitch, yaw), allocated by the
 mixer — so that actuator gain is 1 (N per N, N·m per N·m) and the mixer's conversion (arm length
@@ -18,17 +19,17 @@ rotor linearised about hover, δT = 2·b·ω₀·δω, lags its command with the
 torque made of rotor-thrust differences. For quad_x_450: J = 0.018 kg·m² (roll/pitch), 0.032
 (yaw), 1.5 kg (altitude), τ = 0.03 s.
 
-One addition to seed 000, for yaw only: a yaw torque is made by speeding up one spin direction
-and slowing the other, and the body feels the reaction J_r·ω̇ of the rotors' acceleration on top
-of the drag torque d·ω². Linearised (δQ = 2·d·ω₀·δω, reaction J_r·δω̇) the yaw channel is
+One addition to the predictive-PID paper, for yaw only: a yaw torque is made by speeding up one spin
+direction and slowing the other, and the body feels the reaction J_r·ω̇ of the rotors' acceleration
+on top of the drag torque d·ω². Linearised (δQ = 2·d·ω₀·δω, reaction J_r·δω̇) the yaw channel is
 
     G_ψ(s) = (1 + T_z·s) / (I_z·s²·(τs + 1)),   T_z = J_r / (2·d·ω₀)
 
 — 0.33 s for quad_x_450 (J_r = 6e−5 kg·m², d = 1.45e−7 N·m·s², ω₀ = 636 rad/s): above 3 rad/s
-the reaction, not the drag, turns the vehicle. A controller designed on seed 000's yaw model
-(T_z = 0) sees three times the gain it expects at its crossover; the DMC built on it is unstable
-on the simulator (measured), so ``for_airframe`` includes the zero. Roll, pitch and collective
-thrust move rotors of both spin directions equally: no reaction, T_z = 0.
+the reaction, not the drag, turns the vehicle. A controller designed on the predictive-PID paper's
+yaw model (T_z = 0) sees three times the gain it expects at its crossover; the DMC built on it is
+unstable on the simulator (measured), so ``for_airframe`` includes the zero. Roll, pitch and
+collective thrust move rotors of both spin directions equally: no reaction, T_z = 0.
 
 Neglected: the body's rotational damping (0.002 N·m·s/rad: a pole at −0.11 rad/s, far below any
 loop bandwidth), linear drag (altitude: a pole at −0.23 rad/s), and cross-coupling; the
@@ -40,7 +41,7 @@ Unit step response (input held at 1 from t = 0):
     ẏ(t)  = b·[t − τ·(1 − e^(−t/τ))]
 
 Sampled at t = i·Ts these are exactly the step-response coefficients of the ZOH-discretised
-model, i.e. the a_i of seed 000's DMC.
+model, i.e. the a_i of the predictive-PID paper's DMC.
 """
 from __future__ import annotations
 
@@ -61,11 +62,11 @@ class ChannelModel:
     inertia: float            # J: kg (altitude) or kg·m² (attitude)
     tau_s: float              # actuator lag τ
     k_act: float = 1.0        # actuator DC gain K/τ (1 for the physical interface)
-    lead_s: float = 0.0       # T_z: the rotor-reaction zero (yaw), 0 = seed 000's model
+    lead_s: float = 0.0       # T_z: the rotor-reaction zero (yaw), 0 = the paper's model
 
     @classmethod
-    def from_seed(cls, name: str, k: float, inertia: float, tau_s: float) -> "ChannelModel":
-        """Seed 000's literal form K / (J·τ·s²(τs+1)), for any K."""
+    def from_paper(cls, name: str, k: float, inertia: float, tau_s: float) -> "ChannelModel":
+        """The predictive-PID paper's literal form K / (J·τ·s²(τs+1)), for any K."""
         return cls(name, inertia, tau_s, k / tau_s)
 
     @classmethod
@@ -112,7 +113,7 @@ class ChannelModel:
         return self.b * v
 
     def step_coefficients(self, ts_s: float, n: int) -> np.ndarray:
-        """a_1..a_n = y(i·Ts), i = 1..n (seed 000's DMC model vector)."""
+        """a_1..a_n = y(i·Ts), i = 1..n (the predictive-PID paper's DMC model vector)."""
         return self.step(ts_s * np.arange(1, n + 1))
 
     def output_rows(self) -> tuple[np.ndarray, np.ndarray]:
@@ -142,7 +143,7 @@ class ChannelModel:
 class LinearChannelPlant:
     """The channel model simulated exactly (ZOH per step), with two disturbance inputs:
     ``input_disturbance`` adds to u (force/torque), ``output_disturbance`` to the measured y
-    (seed 000's disturbance test in output units)."""
+    (the predictive-PID paper's disturbance test in output units)."""
 
     def __init__(self, model: ChannelModel, y0: float = 0.0, ydot0: float = 0.0):
         self.model = model

@@ -1,14 +1,14 @@
-"""Seed 000's predictive-PID composite: incremental PID and DMC on one shared output, switched.
+"""The predictive-PID paper's composite: incremental PID and DMC on one shared output, switched.
 
 Per channel (altitude, roll, pitch, yaw), both controllers compute an *increment* Δu of the same
 output u (u(k) = u(k−1) + Δu(k)), so the switch between them never makes u jump:
 
 - for the first t_pid (QS_CP_T_PID, 1.5 s) after a setpoint change (and after a reset): PID;
-- then PID while |e| > threshold, DMC otherwise (seed 000: threshold 0.27). The seed's pitch
+- then PID while |e| > threshold, DMC otherwise (the paper: threshold 0.27). The paper's pitch
   channel is in degrees (10° steps, 10° → 8°, a disturbance "of magnitude 1"), so the attitude
   threshold QS_CP_E_ATT is 0.27 **deg**; the altitude threshold QS_CP_E_ALT is 0.27 **m**;
-- seed 000's future work, both off by default: hysteresis QS_CP_HYST = h (PID → DMC when
-  |e| ≤ (1−h)·thr, DMC → PID when |e| > (1+h)·thr) and a weighted blend QS_CP_BLEND = b
+- the predictive-PID paper's future work, both off by default: hysteresis QS_CP_HYST = h (PID → DMC
+  when |e| ≤ (1−h)·thr, DMC → PID when |e| > (1+h)·thr) and a weighted blend QS_CP_BLEND = b
   (Δu = (1−λ)·Δu_PID + λ·Δu_DMC, λ going linearly from 0 at |e| = (1+b)·thr to 1 at (1−b)·thr).
 
 The PID runs every call (the IMU rate); the DMC every QS_DMC_TS (its sample time, a whole number
@@ -29,18 +29,18 @@ PID window while it moves.
 ``CompositeAttitudeAltitude`` runs the four channels in place of the cascade's attitude and rate
 stages: Euler angles (3-2-1) from the attitude and its setpoint, Euler rates from the gyro, yaw
 unwrapped; the channels' outputs are "torques about the Euler axes" (N·m), mapped to body torque
-by τ = I·W⁻¹·(u / J) (identity at hover, where seed 000's decoupling holds), and the altitude
-channel's output is the vertical thrust beyond m·g, turned into collective thrust by dividing by
-cos φ·cos θ. When the vertical setpoint is a velocity only (NaN altitude: landing) the collective
-thrust of the position loop is flown and the altitude channel re-initialised to it each call,
-so it takes over bumplessly when an altitude setpoint returns (branch "pos").
+by τ = I·W⁻¹·(u / J) (identity at hover, where the predictive-PID paper's decoupling holds), and the
+altitude channel's output is the vertical thrust beyond m·g, turned into collective thrust by
+dividing by cos φ·cos θ. When the vertical setpoint is a velocity only (NaN altitude: landing) the
+collective thrust of the position loop is flown and the altitude channel re-initialised to it each
+call, so it takes over bumplessly when an altitude setpoint returns (branch "pos").
 
 ``CompositeCascade`` is the whole controller with the interface of ``CascadedPid``: the position
 loop of #3 (``PositionControl``: horizontal acceleration → attitude setpoint; its own thrust is
 used only for velocity-only vertical setpoints), the composite channels, and the mixer.
 
-Gains (defaults, tuned on the channel models for ≈ 5 % PID overshoot as the seed's PID): roll and
-pitch kp 5 N·m/rad, ki 0.5, kd 0.5 on the gyro; the seed's own 1.2 / 0.5 / 0.1 on our pitch
+Gains (defaults, tuned on the channel models for ≈ 5 % PID overshoot as the paper's PID): roll and
+pitch kp 5 N·m/rad, ki 0.5, kd 0.5 on the gyro; the paper's own 1.2 / 0.5 / 0.1 on our pitch
 channel overshoot 58 % (bench/controllers.py). The torque limit QS_CP_RP_UMAX (2.5 N·m) is kept
 above what the mixer can deliver at hover (≈ 2.3 N·m).
 
@@ -79,7 +79,7 @@ MODE_COMPOSITE, MODE_PID, MODE_MPC = 0, 1, 2
 @dataclass(frozen=True)
 class CompositeParams:
     mode: int = param("QS_CP_MODE", 0, 0, 2, "",
-                      "0 composite (seed 000), 1 PID only, 2 DMC only", is_int=True)
+                      "0 composite (PID and DMC switched), 1 PID only, 2 DMC only", is_int=True)
     t_pid_s: float = param("QS_CP_T_PID", 1.5, 0.0, 30.0, "s",
                            "PID only for this long after a setpoint change")
     e_att_deg: float = param("QS_CP_E_ATT", 0.27, 0.0, 90.0, "deg",
@@ -143,7 +143,8 @@ class CompositeStatus:
 
 
 class SwitchRule:
-    """Seed 000's branch choice, with optional hysteresis and blend (pure, time passed in)."""
+    """The predictive-PID paper's branch choice, with optional hysteresis and blend (pure, time
+    passed in)."""
 
     def __init__(self, t_pid_s: float, threshold: float, hyst: float = 0.0, blend: float = 0.0,
                  mode: int = MODE_COMPOSITE):
@@ -510,7 +511,7 @@ class CompositeCascadeStatus:
 
 
 class CompositeCascade:
-    """Position loop (#3) → seed 000 composite on altitude/roll/pitch/yaw → mixer.
+    """Position loop (#3) → the predictive-PID paper's composite on altitude/roll/pitch/yaw → mixer.
 
     Same ``update(state, setpoint, dt_s, landed, armed)`` as ``CascadedPid``. Pass an existing
     ``position_control`` to share the position loop (and its integrators) with another
@@ -565,7 +566,7 @@ class CompositeCascade:
     @staticmethod
     def flies(override) -> bool:
         """An offboard attitude target is flown by the composite's own attitude channels (the
-        seed's pitch step is exactly that); a body-rate target needs a rate loop, which the
+        paper's pitch step is exactly that); a body-rate target needs a rate loop, which the
         composite does not have, so the cascade's flies it."""
         return _isfinite(override.q_sp_wxyz[0])
 

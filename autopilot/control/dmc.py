@@ -1,7 +1,8 @@
-"""Dynamic matrix control (DMC) of seed 000 for one channel, with the integrating-plant shift.
+"""Dynamic matrix control (DMC) of the predictive-PID paper for one channel, with the
+integrating-plant shift.
 
-Model: the unit-step response a_1..a_N of the channel (``ChannelModel.step_coefficients``: seed
-000's G(s) = K/(J·τ·s²(τs+1)) sampled at Ts). Per DMC step k:
+Model: the unit-step response a_1..a_N of the channel (``ChannelModel.step_coefficients``: the
+predictive-PID paper's G(s) = K/(J·τ·s²(τs+1)) sampled at Ts). Per DMC step k:
 
 1. prediction error correction: e = y(k) − ŷ(k|k−1) is added to the whole predicted output vector
    (h = [1 … 1], the constant-output-disturbance correction of textbook DMC);
@@ -22,12 +23,12 @@ Model: the unit-step response a_1..a_N of the channel (``ChannelModel.step_coeff
    with their time after the last step and enter the prediction through the exact continuous
    step response of the model, so the prediction stays exact whoever moves the input).
 
-Non-self-regulating modification (seed 000's S_uns). Textbook DMC assumes a_N = a_{N+1} = …
-(the step response settles), so the shift repeats the last element: S has ones on the
-superdiagonal and a last row [0 … 0 1]. Our channels are *double* integrators: the step response
-grows without bound, but once the motor lag has decayed (after ~5τ) it is a quadratic in time, so
-every free response is a polynomial of degree r = number of integrators (QS_DMC_INTEG). The last
-row of S_uns extrapolates that polynomial from the last r+1 elements,
+Non-self-regulating modification (the predictive-PID paper's S_uns). Textbook DMC assumes
+a_N = a_{N+1} = … (the step response settles), so the shift repeats the last element: S has ones
+on the superdiagonal and a last row [0 … 0 1]. Our channels are *double* integrators: the step
+response grows without bound, but once the motor lag has decayed (after ~5τ) it is a quadratic
+in time, so every free response is a polynomial of degree r = number of integrators
+(QS_DMC_INTEG). The last row of S_uns extrapolates that polynomial from the last r+1 elements,
 
     r = 0: [… 0  0  1]        r = 1: [… 0 −1  2]        r = 2: [… 1 −3  3]
 
@@ -42,9 +43,9 @@ settle. Mode 1 also corrects the slope with the measured rate (gyro, vertical sp
 ŷ_i += e_ẏ·t_i, the rate prediction (kept alongside with the rate step response) += e_ẏ; mode 2
 (default) in addition estimates the unmodelled acceleration, â += L·e_ẏ/Ts, and adds â·t_i²/2 —
 which S_uns then carries forward as a persisting disturbance, making the loop offset-free against
-constant input disturbances. Mode 0 is the seed's algorithm and what the hand-worked tests use.
+constant input disturbances. Mode 0 is the paper's algorithm and what the hand-worked tests use.
 
-Sample time (QS_DMC_TS, default 0.02 s). The seed's 1.0 s is its own (unstated) plant's time
+Sample time (QS_DMC_TS, default 0.02 s). The paper's 1.0 s is its own (unstated) plant's time
 scale. Ours is set by the channel: the motor lag τ = 0.03 s and the closed-loop bandwidth an
 attitude loop needs (≈ 10 rad/s, as the cascade's rate loop). With P = 10, Ts = 0.02 s looks
 0.2 s ≈ 7τ ahead, past the lag and over the rise of the closed loop, and the zero-order hold

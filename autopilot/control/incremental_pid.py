@@ -1,16 +1,16 @@
-"""Incremental (velocity-form) PID of seed 000, for any channel.
+"""Incremental (velocity-form) PID of the predictive-PID paper, for any channel.
 
-Seed 000 writes the pitch law as
+The predictive-PID paper writes the pitch law as
 
     Δu(k) = K_p·[e(k) − e(k−1)] + K_i·e(k) + K_d·[e(k) − 2e(k−1) + e(k−2)],   u(k) = u(k−1) + Δu(k)
 
 with per-sample gains. Here the gains are the continuous ones (as in a Simulink PID block, which
-is where the seed's K_p = 1.2, K_i = 0.5, K_d = 0.1 come from) and the increment is scaled by the
+is where the paper's K_p = 1.2, K_i = 0.5, K_d = 0.1 come from) and the increment is scaled by the
 sample time of each call:
 
     Δu(k) = kp·[e(k) − e(k−1)] + ki·dt(k)·e(k) + kd·[s(k) − s(k−1)],  s(k) = (e(k) − e(k−1))/dt(k)
 
-so that the seed's per-sample gains are ki·dt and kd/dt at a constant dt, and the law is the
+so that the paper's per-sample gains are ki·dt and kd/dt at a constant dt, and the law is the
 exact first difference of the positional discrete PID ``u = kp·e + ki·Σe·dt + kd·Δe/dt`` at *any*
 (even varying) dt — the same gains mean the same controller at 250 Hz and at 50 Hz, and a unit
 test shows the two forms give the same output sequence on the same plant.
@@ -35,7 +35,7 @@ output is continuous across a controller switch. ``reset()`` is a cold start fro
 output, zero error history), the textbook initial condition.
 
 ``increment()`` computes the raw Δu and advances the history without touching the output, for
-composites (seed 000's predictive-PID) that apply one of several controllers' increments to a
+composites (the predictive-PID paper's) that apply one of several controllers' increments to a
 shared output.
 """
 from __future__ import annotations
@@ -51,8 +51,8 @@ _INF = math.inf
 
 @dataclass(frozen=True)
 class IncrementalPidParams:
-    """Defaults are seed 000's pitch gains, taken as continuous gains. These names are for a
-    stand-alone instance; the composite controller declares its own per-channel gains."""
+    """Defaults are the predictive-PID paper's pitch gains, taken as continuous gains. These names
+    are for a stand-alone instance; the composite controller declares its own per-channel gains."""
     kp: float = param("QS_IPID_KP", 1.2, 0.0, 1000.0, "u/e",
                       "proportional gain: output units per unit of error")
     ki: float = param("QS_IPID_KI", 0.5, 0.0, 1000.0, "u/(e·s)",
@@ -98,7 +98,7 @@ class IncrementalPid:
 
     # -- state ---------------------------------------------------------------------------------
     def reset(self) -> None:
-        """Cold start: u = 0, e(k−1) = e(k−2) = 0 (a setpoint step kicks P and D, as the seed)."""
+        """Cold start: u = 0, e(k−1) = e(k−2) = 0 (a setpoint step kicks P and D, as the paper)."""
         self._u = 0.0
         self._e1 = 0.0       # e(k−1)
         self._s1 = 0.0       # derivative signal s(k−1)

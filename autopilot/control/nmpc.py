@@ -1,36 +1,37 @@
-"""Nonlinear MPC of seed 002 on the 12-state model of seeds 001/002, with a PID watchdog.
+"""Nonlinear MPC of the NMPC chapter (*Quadrotor Controllers*) on the 12-state model of the
+quadrotor modelling paper and the chapter, with a PID watchdog.
 
 Model (``nmpc_model``): state x = [p_ned (m), v_ned (m/s), φ θ ψ (rad, 3-2-1 Euler), p q r
 (rad/s, FRD)], input u = the four rotor thrusts (N, PX4 quad-X order):
 
     ṗ = v
-    v̇ = R(φ,θ,ψ)·(0, 0, −ΣT)/m − R·D·Rᵀ·v/m + (0, 0, g)          (seed 001 eq. 1, with drag)
+    v̇ = R(φ,θ,ψ)·(0, 0, −ΣT)/m − R·D·Rᵀ·v/m + (0, 0, g)          (modelling paper eq. 1 + drag)
     (φ̇, θ̇, ψ̇) = W(φ, θ)·(p, q, r)                                  (Euler kinematics)
     I·ω̇ = τ(T) − ω × I·ω − c_ω·ω                                    (Euler's equation)
 
 with τ(T) from the airframe's effectiveness matrix (arm positions and d/b, the same matrix the
-mixer inverts) — seed 001's U₂..U₄ = b·l·(ω²…) in thrust form. Left out on purpose: the rotor
-gyroscopic term (J_r·Ω·q with Ω the net rotor speed, nearly zero for a balanced quad; it needs
-√T, whose derivative is infinite at T = 0) and the 30 ms motor lag (it would add four states; the
-rate limit below keeps the inputs within what the rotors can follow).
+mixer inverts) — the quadrotor modelling paper's U₂..U₄ = b·l·(ω²…) in thrust form. Left out on
+purpose: the rotor gyroscopic term (J_r·Ω·q with Ω the net rotor speed, nearly zero for a balanced
+quad; it needs √T, whose derivative is infinite at T = 0) and the 30 ms motor lag (it would add four
+states; the rate limit below keeps the inputs within what the rotors can follow).
 
-Problem (seed 002): prediction horizon N = 18 (QS_NMPC_N), control horizon 2 (QS_NMPC_NC: u(k)
-free, u(k+1) = … = u(k+N−1), MATLAB nlmpc's blocking), sample time QS_NMPC_TS; cost
+Problem (the NMPC chapter): prediction horizon N = 18 (QS_NMPC_N), control horizon 2 (QS_NMPC_NC:
+u(k) free, u(k+1) = … = u(k+N−1), MATLAB nlmpc's blocking), sample time QS_NMPC_TS; cost
 
     Σ_{j=1..N} Σ_i w_i²·(x_j,i − x_ref,i)² + Σ_{j=0..N−1} w_u²·|u_j − u_hover|² + Σ w_Δu²·|Δu_j|²
 
 with weights per group (QS_NMPC_W_*); QS_NMPC_STATES = 6 drops the velocity and body-rate terms
-(seed 002's second case: positions and angles only). Bounds: T_min ≤ T ≤ T_max (the airframe's
-b·ω_max²) and |ΔT| ≤ QS_NMPC_DT_MAX·Ts (60 N/s: about what a rotor with τ = 30 ms can follow
-from hover to full thrust).
+(the NMPC chapter's second case: positions and angles only). Bounds: T_min ≤ T ≤ T_max (the
+airframe's b·ω_max²) and |ΔT| ≤ QS_NMPC_DT_MAX·Ts (60 N/s: about what a rotor with τ = 30 ms can
+follow from hover to full thrust).
 
-Weights: seed 002 keeps MATLAB nlmpc's defaults, 1 on every output and 0.1 on the inputs and
+Weights: the NMPC chapter keeps MATLAB nlmpc's defaults, 1 on every output and 0.1 on the inputs and
 their rates, on its own (rpm², unscaled) variables. In SI units and on this airframe those
 weights make a 1 m step crawl (0.44 m after 6 s at Ts = 0.02 s: the velocity term forbids
 moving), and a rate weight of 1 with a lighter velocity weight overshoots by 33–107 %. Measured on
 the simulator (1 m step in x, bench/controllers.py's setup): w_vel = 0.3, w_att = 0.3,
 w_rate = 0.1 at Ts = 0.04 s gives rise 1.35 s, overshoot 0.1 %, settling 1.67 s; the input
-weights stay at the seed's 0.1 (1/N).
+weights stay at the chapter's 0.1 (1/N).
 
 Solver: single shooting over the 4·NC = 8 inputs (RK4, one step per sample) and a Gauss–Newton
 SQP (the cost is a sum of squares, so JᵀJ is the Hessian model) whose QPs go to qpOASES through
@@ -39,10 +40,10 @@ flies the same step at half the cost), warm-started from the previous solution s
 sample. The QP has 8 variables whatever N is, so a solve costs about a millisecond (p50 0.9 ms,
 p99 < 3 ms measured on this machine) — far inside the p99 ≤ 10 ms target.
 
-Sample time QS_NMPC_TS (default 0.04 s = 25 Hz, every 10th IMU sample): with the seed's N = 18
+Sample time QS_NMPC_TS (default 0.04 s = 25 Hz, every 10th IMU sample): with the chapter's N = 18
 the horizon is N·Ts, and it must span the translational response (≈ 1 s), not only the attitude
 one. At 0.02 s (0.36 s ahead) the same step rises in 2.1 s instead of 1.35 s; 0.05 s flies about
-as well as 0.04 s (rise 1.32 s, 1.5 % overshoot); at seed 002's 0.1 s (with its weights) the
+as well as 0.04 s (rise 1.32 s, 1.5 % overshoot); at the NMPC chapter's 0.1 s (with its weights) the
 attitude, sampled far slower than its 30 ms actuator, lets the altitude drift 0.6 m in 6 s.
 50 Hz remains possible (the solve fits), it just flies worse with N = 18.
 

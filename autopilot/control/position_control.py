@@ -14,9 +14,10 @@ Chain, all in NED, SI units:
    priority: the vertical thrust may use MPC_THR_MAX less a horizontal margin MPC_THR_XY_MARG,
    the horizontal thrust gets what is left;
 4. thrust vector → attitude (PX4 ``bodyzToAttitude``): body z opposite the thrust, body x in the
-   vertical plane of the yaw setpoint. For ψ = yaw setpoint and a = acc_sp this gives the seed
-   paper's (001, eq. 4) θ_d = atan(−a_f / (g − a_z)), φ_d = atan(cos θ_d · a_r / (g − a_z)) with
-   a_f, a_r the acceleration along and across the heading, generalised to any tilt.
+   vertical plane of the yaw setpoint. For ψ = yaw setpoint and a = acc_sp this gives the
+   quadrotor modelling paper's (eq. 4) θ_d = atan(−a_f / (g − a_z)),
+   φ_d = atan(cos θ_d · a_r / (g − a_z)) with a_f, a_r the acceleration along and across the
+   heading, generalised to any tilt.
 
 Thrust is handled normalised as in PX4 (1 = all rotors at full thrust) and reported in newtons:
 ``thrust_n = thrust_norm · n · T_max`` from the airframe, so MPC_THR_HOVER is the normalised form

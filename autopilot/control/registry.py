@@ -1,7 +1,7 @@
 """The flight controller, chosen by QS_CTRL and switchable in flight.
 
-0 = the cascaded PID (#3), 1 = seed 000's composite predictive-PID on altitude/roll/pitch/yaw
-under the same position loop, 2 = seed 002's NMPC with the cascaded PID as its ground phase
+0 = the cascaded PID (#3), 1 = the predictive-PID paper's composite on altitude/roll/pitch/yaw
+under the same position loop, 2 = the NMPC chapter's NMPC with the cascaded PID as its ground phase
 and watchdog fallback. All share the node's CascadedPid (its position loop, integrators and
 mixer state), so a switch hands over from the last outputs: the composite starts from the
 torque and thrust the previous controller commanded (``bumpless_init``), the NMPC from the

@@ -10,21 +10,25 @@ import platform
 import sys
 import time
 
-from . import seed000, seed001, seed002
+from . import composite_pid, nmpc_vs_pid, quadrotor_model
 from .report import Section, write_report
 from .runner import fly_all
 
-EXPERIMENTS = {m.NAME: m for m in (seed000, seed001, seed002)}
+EXPERIMENTS = {m.NAME: m for m in (composite_pid, quadrotor_model, nmpc_vs_pid)}
+# The experiments' old names (the papers' numbers), still accepted by --only.
+ALIASES = {m.ALIAS: m.NAME for m in EXPERIMENTS.values()}
 QUICK_NOTE = "**Quick run**: fewer and shorter flights; numbers are less settled than a full run."
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m gcs_scripts.experiments",
-        description="Reproduce the seeds' experiments as SITL flights (lockstep, --speed max) "
-                    "and write a Markdown report with PNG figures and tables.")
+        description="Reproduce the source papers' experiments as SITL flights (lockstep, "
+                    "--speed max) and write a Markdown report with PNG figures and tables.")
     p.add_argument("--only", action="append", default=[], metavar="NAME",
-                   help=f"run only this experiment (repeatable): {', '.join(EXPERIMENTS)}")
+                   help=f"run only this experiment (repeatable): {', '.join(EXPERIMENTS)}; "
+                        "the old names " + ", ".join(f"{a} ({n})" for a, n in ALIASES.items())
+                        + " are accepted too")
     p.add_argument("--out", default="experiments_out", help="output directory "
                    "(report.md, the PNGs, metrics.json; default experiments_out)")
     p.add_argument("--quick", action="store_true",
@@ -82,9 +86,9 @@ def log_gap_s(record) -> float:
 
 
 def _limitations_section() -> Section:
-    sec = Section("limitations", "Limitations and how we differ from the seeds")
+    sec = Section("limitations", "Limitations and how we differ from the papers")
     sec.text("""
-- **The seeds simulate ideal models with perfect state feedback**; our vehicle flies on an EKF
+- **The papers simulate ideal models with perfect state feedback**; our vehicle flies on an EKF
   fed by noisy, biased sensors and a GPS with a correlated error (0.4 m, 300 s) and 110 ms
   latency. Position tables therefore give the EKF's position (what the controller flies on)
   against the reference, and the ground truth's, which adds the EKF's own error (≈ 0.5–1 m
@@ -93,18 +97,19 @@ def _limitations_section() -> Section:
   own attitude stage: the cascade's, or the composite's channels. The NMPC does not fly them
   (its model tracks states; a target with a fixed thrust is not one): under QS_CTRL = 2 the
   cascade's attitude stage flies an attitude target and the NMPC takes over when it ends.
-- **Seed 001's initial attitude** is a holding stand in the simulator (simulator/rig.py): the
-  vehicle is held still at (0.2, 0.2, 0.2) rad, 1 m above the ground, arms there and is let go.
-  Seed 002's 10° disturbances are flown as an attitude target followed by a release, so the
-  vehicle also carries the lateral speed the tilt built up.
+- **The quadrotor modelling paper's initial attitude** is a holding stand in the simulator
+  (simulator/rig.py): the vehicle is held still at (0.2, 0.2, 0.2) rad, 1 m above the ground,
+  arms there and is let go. The NMPC chapter's 10° disturbances are flown as an attitude
+  target followed by a release, so the vehicle also carries the lateral speed the tilt built
+  up.
 - **The NMPC's reference over its horizon is extrapolated** from the setpoint's position,
-  velocity and acceleration (autopilot/control/nmpc.py `_reference`); the seed's NMPC is
+  velocity and acceleration (autopilot/control/nmpc.py `_reference`); the chapter's NMPC is
   given the reference trajectory itself. On the circle and figure-eight the extrapolation
   is within centimetres of the path over the 0.72 s horizon.
-- **Scale and units**: the seed 002 vehicle is a 24 kg VTOL hovering at 100 m; ours is a 1.5 kg
-  quad at 5 m. Seed 000's disturbance "of magnitude 1" has no unit (we use 1° on the measured
-  angle in process and 0.05 N·m of pitch torque everywhere). Seed 001 gives no path sizes or
-  speeds and no numbers for the paths.
+- **Scale and units**: the NMPC chapter's vehicle is a 24 kg VTOL hovering at 100 m; ours is
+  a 1.5 kg quad at 5 m. The predictive-PID paper's disturbance "of magnitude 1" has no unit
+  (we use 1° on the measured angle in process and 0.05 N·m of pitch torque everywhere). The
+  quadrotor modelling paper gives no path sizes or speeds and no numbers for the paths.
 - **Timeouts raised for a loaded host**: `COM_OF_LOSS_T` = 5 s (offboard stream loss; default
   1 s) and `QS_NMPC_BUDGET` = 1000 ms (default 10 ms; in lockstep a slow solve costs wall time
   only), `QS_NMPC_RETRY` = 0.5 s (back to the NMPC after a fallback). A flight that leaves
@@ -113,6 +118,19 @@ def _limitations_section() -> Section:
   processes can exchange samples, and other programs on a 2-core host slow it several-fold.
 """)
     return sec
+
+
+def _renamed_flights(results: dict) -> dict:
+    """Flights recorded under an experiment's old name (``seed000_pitch_pid``, ``seed001``) by
+    an earlier run, keyed by the new name, so that --reanalyse reads an old records.pickle."""
+    out = {}
+    for name, r in results.items():
+        for old, new in ALIASES.items():
+            if name == old or name.startswith(old + "_"):
+                name = new + name[len(old):]
+                break
+        out[name] = r
+    return out
 
 
 def _failed_text(failed: dict) -> str:
@@ -125,15 +143,17 @@ def _failed_text(failed: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    unknown = [n for n in args.only if n not in EXPERIMENTS]
+    only = [ALIASES.get(n, n) for n in args.only]
+    unknown = [n for n in only if n not in EXPERIMENTS]
     if unknown:
         print(f"experiments: unknown experiment {', '.join(map(repr, unknown))}; "
-              f"known: {', '.join(EXPERIMENTS)}", file=sys.stderr)
+              f"known: {', '.join(EXPERIMENTS)} (old names: {', '.join(ALIASES)})",
+              file=sys.stderr)
         return 2
     if args.jobs < 1:
         print("experiments: --jobs must be at least 1", file=sys.stderr)
         return 2
-    names = args.only or list(EXPERIMENTS)
+    names = list(dict.fromkeys(only)) or list(EXPERIMENTS)
     os.makedirs(args.out, exist_ok=True)
     if not args.reanalyse:
         _sender_priority()
@@ -144,7 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     store = os.path.join(args.out, "records.pickle")
     if args.reanalyse:
         with open(store, "rb") as f:
-            results = pickle.load(f)
+            results = _renamed_flights(pickle.load(f))
     else:
         results = fly_all(specs, args.jobs)
         with open(store, "wb") as f:     # the flights' data, for --reanalyse
@@ -156,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.monotonic() - t0
     sim_s = sum(r.fd.duration_s for r in records.values())
     preamble = f"""
-# quadsitl: the seeds' experiments
+# quadsitl: the source papers' experiments
 
 Regenerated by `python -m gcs_scripts.experiments{' --quick' if args.quick else ''}`
 (`make experiments`). Every flight is a real SITL vehicle — `python -m simulator` and
@@ -168,7 +188,7 @@ it says so). {len(records)} flights, {sim_s:.0f} s simulated, {t_fly:.0f} s wall
 {QUICK_NOTE if args.quick else ''}
 {_failed_text(failed)}
 
-Each table puts the seed's number next to ours. The seeds simulate ideal models in
+Each table puts the paper's number next to ours. The papers simulate ideal models in
 MATLAB/Simulink; differences are explained where we know why.
 """
     sections.append(_flights_section(records, failed))

@@ -1,4 +1,5 @@
-"""Seed 000's pitch channel without the SITL link: the linear channel and the full dynamics.
+"""The predictive-PID paper's pitch channel without the SITL link: the linear channel and the full
+dynamics.
 
 Moved here from bench/controllers.py (which imports it) so the experiments report and the bench
 print the same numbers from the same code.
@@ -11,7 +12,7 @@ print the same numbers from the same code.
   and the PX4-structured cascade's attitude + rate loops for reference.
 
 These isolate the controller from what a SITL flight adds (sensor noise, the EKF, the link):
-the same comparison flown for real is seed000.py's SITL flights.
+the same comparison flown for real is composite_pid.py's SITL flights.
 """
 from __future__ import annotations
 
@@ -37,11 +38,11 @@ DT = 0.004                      # the IMU period the autopilot's inner loops run
 AF = load_airframe()
 DEG = math.pi / 180.0
 MODES = (("PID only", MODE_PID), ("MPC only", MODE_MPC), ("composite", MODE_COMPOSITE))
-# Seed 000's table (pitch channel, 10° step): overshoot %, settling time s, steady-state error,
+# The paper's table (pitch channel, 10° step): overshoot %, settling time s, steady-state error,
 # robustness to disturbances.
-SEED_000 = {"PID only": "~5 %, ~3.0 s, small error", "MPC only": "~18 %, ~3.0 s, nearly zero",
+PAPER_CLAIMS = {"PID only": "~5 %, ~3.0 s, small error", "MPC only": "~18 %, ~3.0 s, nearly zero",
             "composite": "~5 %, ~2.8 s, zero"}
-SEED_000_TABLE = {"PID only": (5.0, 3.0, "small error", "moderate"),
+PAPER_TABLE = {"PID only": (5.0, 3.0, "small error", "moderate"),
                   "MPC only": (18.0, 3.0, "nearly zero", "high"),
                   "composite": (5.0, 2.8, "zero", "high")}
 

@@ -1,11 +1,11 @@
-"""Performance indices of one response (seed 002's two cost functions) and improvements.
+"""Performance indices of one response (the NMPC chapter's two cost functions) and improvements.
 
-- ``itae``: ∫ (t − t0)·|r − y| dt over [t0, t0 + window] (quadsitl.step_metrics.itae, seed 002's
-  definition); the regulated value r is what the signal held before the step.
+- ``itae``: ∫ (t − t0)·|r − y| dt over [t0, t0 + window] (quadsitl.step_metrics.itae, the NMPC
+  chapter's definition); the regulated value r is what the signal held before the step.
 - ``lsq`` (least squares): ∫ (r − y)² dt over the same window, trapezoidal.
 
-``improvement_pct(before, after)`` is seed 002's "Improvement" column: (before − after)/before
-in %, positive when ``after`` is smaller (better).
+``improvement_pct(before, after)`` is the NMPC chapter's "Improvement" column:
+(before − after)/before in %, positive when ``after`` is smaller (better).
 """
 from __future__ import annotations
 

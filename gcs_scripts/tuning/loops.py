@@ -200,7 +200,7 @@ def parse_loops(text: str) -> list[Loop]:
 
 
 def search_box(loop: Loop, centre: PidGains, scale=(0.3, 2.0)) -> list[tuple[str, float, float]]:
-    """Seed 002's search area: each nonzero gain × [lo, hi] (default ×[0.3, 2]) about the ZN
+    """The NMPC chapter's search area: each nonzero gain × [lo, hi] (default ×[0.3, 2]) about the ZN
     gains, clipped to what the parameters can express. Gains that are zero in ``centre`` (the
     rule has no such term) or whose loop has no such parameter are left out (fixed)."""
     lo_s, hi_s = scale

@@ -1,5 +1,5 @@
 """The tuning report: Markdown tables of the Ziegler–Nichols search, the gains and the ZN vs
-tuned comparison with seed 002's improvement percentages, from a plain summary dict."""
+tuned comparison with the NMPC chapter's improvement percentages, from a plain summary dict."""
 from __future__ import annotations
 
 import math

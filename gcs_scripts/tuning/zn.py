@@ -1,4 +1,4 @@
-"""Ziegler–Nichols from the ultimate gain Ku and period Tu (seed 002, Table 5.2.2, after
+"""Ziegler–Nichols from the ultimate gain Ku and period Tu (the NMPC chapter, Table 5.2.2, after
 Meshram & Kanojiya 2012), and the search for Ku by bracketing and bisection.
 
 =====  ==========  ========  ========  ============  ==============
@@ -10,7 +10,7 @@ PD     0.8·Ku      —         Tu/8      —             0.1·Ku·Tu
 PID    0.6·Ku      Tu/2      Tu/8      1.2·Ku/Tu     0.075·Ku·Tu
 =====  ==========  ========  ========  ============  ==============
 
-``UltimateGainSearch`` is the procedure the seed describes — I = D = 0, raise P until the
+``UltimateGainSearch`` is the procedure the NMPC chapter describes — I = D = 0, raise P until the
 oscillation is sustained — made finite: multiply the gain by ``factor`` from ``start`` until a
 probe is unstable (sustained or growing) or the parameter's maximum was tried, then bisect
 (geometrically) between the highest stable and the lowest unstable gain until their ratio is
@@ -40,7 +40,7 @@ class PidGains:
 
 
 def zn_gains(ku: float, tu: float, rule: str = "pid") -> PidGains:
-    """Seed 002's table: parallel-form gains (Ki = Kp/Ti, Kd = Kp·Td)."""
+    """The NMPC chapter's table: parallel-form gains (Ki = Kp/Ti, Kd = Kp·Td)."""
     if not (ku > 0 and tu > 0 and math.isfinite(ku) and math.isfinite(tu)):
         raise ValueError(f"Ku and Tu must be positive and finite, got {ku}, {tu}")
     if rule == "p":

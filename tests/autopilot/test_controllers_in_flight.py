@@ -1,4 +1,4 @@
-"""The seeds' controllers fly the real stack (EKF on, lockstep over UDP): the square mission
+"""The source papers' controllers fly the real stack (EKF on, lockstep over UDP): the square mission
 with each, and a switch in flight without a bump."""
 from __future__ import annotations
 

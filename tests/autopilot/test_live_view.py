@@ -98,7 +98,7 @@ def test_a_client_sees_the_recorded_topics_and_a_3d_scene_that_follows_the_climb
     assert all(c["encoding"] == "json" and c["schemaEncoding"] == "jsonschema"
                for c in chans.values())
     v.wait_prearm_ok()
-    upload(v, "mission_files/seed001_square.plan")    # before subscribing: latched, re-sent
+    upload(v, "mission_files/quadrotor_model_square.plan")    # before subscribing: latched, re-sent
     watched = (topics.VEHICLE_POSE, topics.TRUTH_POSE, topics.SETPOINT_POSE, topics.TF,
                topics.VEHICLE_PATH, topics.MISSION_SCENE, topics.MISSION_PLAN, topics.EVENTS)
     client.subscribe(watched)

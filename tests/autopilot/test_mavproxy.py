@@ -105,7 +105,7 @@ def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn,
             mp.send("param fetch MIS_TAKEOFF_ALT")
             time.sleep(0.5)
         assert "6.5" in shown, mp.transcript[-10:]
-        mission = os.path.join(REPO, "mission_files", "seed001_square.waypoints")
+        mission = os.path.join(REPO, "mission_files", "quadrotor_model_square.waypoints")
         mp.send(f"wp load {mission}")
         mp.expect("Sent all", 60)
         # MAVProxy sends the file's row 0, the home row, as item 0: a waypoint at the ground's

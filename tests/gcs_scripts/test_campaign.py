@@ -17,7 +17,7 @@ from gcs_scripts.mission_file import read_mission_file
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 HOP = os.path.join(REPO, "campaigns", "hop_4m.plan")
-SQUARE = os.path.join(REPO, "mission_files", "seed001_square.plan")
+SQUARE = os.path.join(REPO, "mission_files", "quadrotor_model_square.plan")
 
 GRID = f"""
 [campaign]

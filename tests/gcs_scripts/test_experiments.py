@@ -1,4 +1,4 @@
-"""gcs_scripts.experiments: the reduced (--quick) version of every seed experiment flies real
+"""gcs_scripts.experiments: the reduced (--quick) version of every paper's experiment flies real
 SITL vehicles, and writes a report whose metrics are finite and physically plausible."""
 from __future__ import annotations
 
@@ -22,10 +22,37 @@ def run(*args, timeout_s=900):
                           capture_output=True, text=True, timeout=timeout_s)
 
 
+NAMES = ("composite_pid", "quadrotor_model", "nmpc_vs_pid")
+OLD_NAMES = ("seed000", "seed001", "seed002")          # still accepted by --only
+TITLES = ("Research on Predictive-PID Composite Control for Quadrotor Drones",
+          "Mechanical Modeling, Control and Simulation of a Quadrotor UAV",
+          "Quadrotor Controllers")
+
+
 def test_an_unknown_experiment_is_a_clear_error():
     r = run("--only", "seed999", timeout_s=60)
     assert r.returncode == 2
-    assert "unknown experiment 'seed999'" in r.stderr and "seed000" in r.stderr
+    assert "unknown experiment 'seed999'" in r.stderr
+    assert all(name in r.stderr for name in NAMES), r.stderr
+
+
+def test_the_old_names_are_aliases_of_the_new():
+    from gcs_scripts.experiments.__main__ import ALIASES, EXPERIMENTS, build_parser
+    assert list(EXPERIMENTS) == list(NAMES)
+    assert ALIASES == dict(zip(OLD_NAMES, NAMES))
+    help_text = " ".join(build_parser().format_help().split())
+    for old, new in ALIASES.items():
+        assert f"{old} ({new})" in help_text
+    # on the command line an old name is known (only the other one is reported unknown) ...
+    r = run("--only", "seed001", "--only", "seed999", timeout_s=60)
+    assert r.returncode == 2
+    assert "unknown experiment 'seed999';" in r.stderr and "'seed001'" not in r.stderr
+    # ... and an old run's records (--reanalyse) are read under the new flight names
+    from gcs_scripts.experiments.__main__ import _renamed_flights
+    assert _renamed_flights({"seed000_pitch_pid": 1, "seed001": 2, "seed002_pid_noise": 3,
+                             "nmpc_vs_pid_pid_quiet": 4}) == {
+        "composite_pid_pitch_pid": 1, "quadrotor_model": 2, "nmpc_vs_pid_pid_noise": 3,
+        "nmpc_vs_pid_pid_quiet": 4}
 
 
 @pytest.mark.timeout(1200)
@@ -36,8 +63,8 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
     wall_s = time.monotonic() - t0
     assert r.returncode == 0, r.stderr[-3000:]
     report = (out / "report.md").read_text()
-    for title in ("Seed 000", "Seed 001", "Seed 002"):
-        assert f"## {title}" in report
+    for title in TITLES:
+        assert f"## {title} — " in report
     figures = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", report)
     assert len(figures) >= 8
     for f in figures:
@@ -48,31 +75,32 @@ def test_quick_experiments_write_the_report_figures_and_finite_metrics(tmp_path)
     # seconds of them (it did while pinned flights starved it).
     for name, gap_s in metrics["_run"]["log_gap_s"].items():
         assert gap_s is not None and gap_s < 0.01, (name, gap_s)
-    for seed in ("seed000", "seed001", "seed002"):
-        values = metrics[seed]
-        assert values, seed
+    for paper in NAMES:
+        values = metrics[paper]
+        assert values, paper
         # settling times may be "not settled" (None) in a short record; everything else finite
         for name, v in values.items():
             if not name.endswith(("_level_s", "_recovery_s")):
-                assert v is not None and math.isfinite(v), (seed, name, v)
-    s0, s1, s2 = metrics["seed000"], metrics["seed001"], metrics["seed002"]
+                assert v is not None and math.isfinite(v), (paper, name, v)
+    s0, s1, s2 = (metrics[n] for n in NAMES)
     # Each controller flies the vehicle's pitch to the 10° step and the 8° setpoint after it.
     for ctrl in ("cascade", "pid", "mpc", "composite"):
         assert s0[f"pitch_sitl_{ctrl}_final_deg"] == pytest.approx(10.0, abs=1.0), ctrl
         assert s0[f"pitch_sitl_{ctrl}_change_final_deg"] == pytest.approx(8.0, abs=1.0), ctrl
         assert s0[f"pitch_sitl_{ctrl}_rise_s"] < 1.0, ctrl
-    # The seed's robustness column: the composite rejects the torque step better than PID alone,
+    # The paper's robustness column: the composite rejects the torque step better than PID alone,
     # whose slow I term leaves an offset (measured from the level held before the torque: the
     # truth's own offset from 10° is the EKF's attitude error, different in every flight).
     assert s0["pitch_sitl_composite_dist_left_deg"] < s0["pitch_sitl_pid_dist_left_deg"]
-    # Seed 000 in process: the composite does not overshoot more than PID alone.
+    # The predictive-PID paper in process: the composite does not overshoot more than PID alone.
     assert s0["C_composite_overshoot_pct"] <= s0["C_pid_overshoot_pct"] + 1.0
-    # Seed 001: released from the stand at 0.2 rad, it climbs 1 m and levels within seconds.
+    # The quadrotor modelling paper: released from the stand at 0.2 rad, it climbs 1 m and levels
+    # within seconds.
     assert s1["hover_time_to_1m_s"] < 5.0
     assert s1["hover_final_alt_m"] == pytest.approx(1.0, abs=0.5)
     for p in ("square", "cross", "lemniscate", "circle"):
         assert s1[f"{p}_cross_track_rms_m"] < 1.5, p
-    # Seed 002: the circle r = 5 m is tracked within a metre by both controllers.
+    # The NMPC chapter: the circle r = 5 m is tracked within a metre by both controllers.
     assert s2["pid_circle_rms_3d_m"] < 1.0
     assert s2["nmpc12_circle_rms_3d_m"] < 2.0
     # The kicked PID levels within its recorded recovery; within 6 s (measured ≈ 3 s) where

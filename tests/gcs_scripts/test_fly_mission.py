@@ -19,7 +19,7 @@ from tests.conftest import REPO
 from tests.gcs_scripts.mission_peer import MissionProtocolTestPeer
 from tests.stack import Vehicle
 
-HOVER = os.path.join(REPO, "mission_files", "seed001_hover_1m.plan")
+HOVER = os.path.join(REPO, "mission_files", "quadrotor_model_hover_1m.plan")
 
 
 def run_tool(instance: int, *args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess:

@@ -21,7 +21,8 @@ from tests.gcs_scripts.test_mission_file_roundtrip import HOME, full_fence, full
 # timeout costs nothing, and a loaded host cannot make it expire into a resend (which the
 # exact message counts below would see). Loss tests set their own, shorter timeouts.
 FAST = {"timeout_s": 2.0, "retries": 5}
-SQUARE = read_mission_file(os.path.join(REPO, "mission_files", "seed001_square.plan")).mission
+SQUARE = read_mission_file(os.path.join(REPO, "mission_files",
+                                         "quadrotor_model_square.plan")).mission
 
 
 @pytest.fixture

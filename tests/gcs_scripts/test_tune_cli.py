@@ -160,7 +160,7 @@ def test_an_outer_loop_takes_ku_from_one_relay_flight_and_clamps_zn_to_the_bound
     zn = json.loads((tmp_path / "t.json").read_text())["per_loop"]["z"]["zn"]
     assert zn["found"] and zn["method"] == "relay"
     assert zn["ku"] == pytest.approx(4 * 2.0 / (math.pi * 0.033)) and zn["tu"] == 0.13
-    assert zn["gains"][0] == pytest.approx(0.6 * zn["ku"])                 # seed 002's PID row
+    assert zn["gains"][0] == pytest.approx(0.6 * zn["ku"])   # the NMPC chapter's PID row
     assert zn["params"]["MPC_Z_VEL_P_ACC"] == bounds("MPC_Z_VEL_P_ACC")[1]  # clamped, and said
     assert any("MPC_Z_VEL_P_ACC" in n and "clamped" in n for n in zn["notes"])
     assert "relay feedback" in (tmp_path / "t.md").read_text()

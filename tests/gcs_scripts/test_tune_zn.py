@@ -1,4 +1,4 @@
-"""Ziegler–Nichols formulas (seed 002's table) and the ultimate-gain bracketing, by hand."""
+"""Ziegler–Nichols formulas (the NMPC chapter's table) and the ultimate-gain bracketing, by hand."""
 from __future__ import annotations
 
 import math

@@ -17,7 +17,7 @@ from tests.gcs_scripts.mission_peer import MissionProtocolTestPeer
 from tests.gcs_scripts.peer_link import LoopbackTestPeer
 from tests.gcs_scripts.test_mission_file_roundtrip import HOME, full_fence, full_mission, full_rally
 
-CIRCLE = os.path.join(REPO, "mission_files", "seed002_circle_r5.plan")
+CIRCLE = os.path.join(REPO, "mission_files", "nmpc_vs_pid_circle_r5.plan")
 FAST = ["--timeout", "0.3", "--heartbeat-timeout", "5"]
 
 
@@ -86,10 +86,11 @@ def test_no_file_and_no_clear_is_a_usage_error(capsys):
     assert exc.value.code == 2 and "give a FILE" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("tool", ["upload_mission", "params", "make_seed_missions"])
+@pytest.mark.parametrize("tool", ["upload_mission", "params", "make_paper_missions",
+                                  "make_seed_missions"])       # the last: the old name
 def test_every_tool_has_help(tool):
     r = subprocess.run([sys.executable, "-m", f"gcs_scripts.{tool}", "--help"], cwd=REPO,
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 0 and f"gcs_scripts.{tool}" in r.stdout
-    if tool != "make_seed_missions":
+    if not tool.startswith("make_"):
         assert "--connect URL" in r.stdout

@@ -13,7 +13,7 @@ from tests.conftest import REPO, free_instance
 from tests.launcher import quadsitl
 
 SQUARE = os.path.join(REPO, "mission_files", "square.plan")
-HOVER = os.path.join(REPO, "mission_files", "seed001_hover_1m.plan")
+HOVER = os.path.join(REPO, "mission_files", "quadrotor_model_hover_1m.plan")
 
 
 @pytest.mark.integration

@@ -1,4 +1,4 @@
-"""Step-response metrics (seed 002's definitions) on hand-computed synthetic responses."""
+"""Step-response metrics (the NMPC chapter's definitions) on hand-computed synthetic responses."""
 from __future__ import annotations
 
 import math

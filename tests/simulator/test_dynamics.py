@@ -129,9 +129,10 @@ def test_each_motor_pushes_the_axes_its_position_and_spin_say(motor, roll_sign, 
     assert np.sign(wdot[2]) == yaw_sign
 
 
-def test_gyroscopic_coupling_matches_seed_001_equation_1():
-    # Seed 001 eq. (1): φ̈ ∋ −(J_r/I_x)·θ̇·Ω,  θ̈ ∋ +(J_r/I_y)·φ̇·Ω,  Ω = ω4 + ω3 − ω2 − ω1.
-    # In PX4's order motors 3, 4 spin CW and 1, 2 CCW, so Ω is the net CW rotor speed.
+def test_gyroscopic_coupling_matches_the_quadrotor_model_equation_1():
+    # The quadrotor modelling paper's eq. (1): φ̈ ∋ −(J_r/I_x)·θ̇·Ω,  θ̈ ∋ +(J_r/I_y)·φ̇·Ω,
+    # Ω = ω4 + ω3 − ω2 − ω1. In PX4's order motors 3, 4 spin CW and 1, 2 CCW, so Ω is the net CW
+    # rotor speed.
     w = np.array([600.0, 610.0, 650.0, 655.0])
     p, q = 0.7, -0.4
     x = airborne_state(w)

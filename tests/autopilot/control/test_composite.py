@@ -1,4 +1,4 @@
-"""Seed 000's predictive-PID composite: the switching rule on scripted error traces, hysteresis
+"""The predictive-PID paper's composite: the switching rule on scripted error traces, hysteresis
 and blend, bumpless switching on the pitch channel, and the whole CompositeCascade flying the
 simulator's dynamics."""
 from __future__ import annotations
@@ -165,7 +165,7 @@ def test_composite_keeps_pid_overshoot_and_removes_its_steady_state_error_on_its
     m_pid = step_metrics(t, y_pid, math.radians(10.0), y0=0.0)
     m_cmp = step_metrics(t, y_cmp, math.radians(10.0), y0=0.0)
     assert m_cmp.overshoot_pct == pytest.approx(m_pid.overshoot_pct, abs=1e-6)
-    assert 3.0 < m_pid.overshoot_pct < 7.0           # ≈ 5 %, as the seed's PID
+    assert 3.0 < m_pid.overshoot_pct < 7.0           # ≈ 5 %, as the paper's PID
     assert abs(m_pid.steady_state_error) > 1e-4      # rad: the PID's slow integral tail
     assert abs(m_cmp.steady_state_error) < 1e-9
 
@@ -253,7 +253,7 @@ def test_an_attitude_target_replaces_the_position_loop_and_its_thrust_is_flown(s
         w, x, y, z = stepper.x[6:10]
         pitch.append(math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x)))))
         sts.append(st)
-    # the seed's channel flies the step (its 1.5 s PID window, then the DMC) …
+    # the paper's channel flies the step (its 1.5 s PID window, then the DMC) …
     assert math.degrees(pitch[-1]) == pytest.approx(10.0, abs=0.3)
     assert sts[10].composite.pitch.branch == BRANCH_PID
     assert sts[-1].composite.pitch.branch == BRANCH_MPC

@@ -1,5 +1,5 @@
-"""DMC (seed 000): step model, dynamic matrix and gain by hand, S_uns, the QP, the prediction,
-and why integrating plants need more than the textbook output correction."""
+"""DMC (the predictive-PID paper): step model, dynamic matrix and gain by hand, S_uns, the QP, the
+prediction, and why integrating plants need more than the textbook output correction."""
 from __future__ import annotations
 
 import math
@@ -19,8 +19,8 @@ DT = 0.004
 
 def test_pitch_channel_comes_from_the_airframe():
     assert (PITCH.inertia, PITCH.tau_s, PITCH.k_act, PITCH.lead_s) == (0.018, 0.03, 1.0, 0.0)
-    # seed 000's literal form K/(J·τ·s²(τs+1)): K = τ gives the same channel
-    assert ChannelModel.from_seed("pitch", 0.03, 0.018, 0.03).b == pytest.approx(PITCH.b)
+    # the predictive-PID paper's literal form K/(J·τ·s²(τs+1)): K = τ gives the same channel
+    assert ChannelModel.from_paper("pitch", 0.03, 0.018, 0.03).b == pytest.approx(PITCH.b)
 
 
 def test_yaw_channel_carries_the_rotor_reaction_zero():

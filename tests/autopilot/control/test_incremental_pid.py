@@ -1,5 +1,6 @@
-"""Incremental PID (seed 000): hand-worked increments, equality with the positional form on the
-seed-000 pitch channel, limits without windup, bumpless init, landed and bad samples."""
+"""Incremental PID (the predictive-PID paper): hand-worked increments, equality with the positional
+form on the predictive-PID paper's pitch channel, limits without windup, bumpless init, landed and
+bad samples."""
 from __future__ import annotations
 
 import math
@@ -19,9 +20,10 @@ def pid(**kw) -> IncrementalPid:
     return IncrementalPid(IncrementalPidParams(**base))
 
 
-def test_increments_are_the_seed_formula_with_dt_scaled_gains():
-    # seed 000: Δu = Kp·Δe + Ki·e + Kd·(e − 2e₁ + e₂) with per-sample Ki = ki·dt = 0.25 and
-    # Kd = kd/dt = 0.2 at dt = 0.5 s; errors 1, 0.5, 0.2 from rest (e₋₁ = e₋₂ = 0)
+def test_increments_are_the_papers_formula_with_dt_scaled_gains():
+    # the predictive-PID paper: Δu = Kp·Δe + Ki·e + Kd·(e − 2e₁ + e₂) with per-sample
+    # Ki = ki·dt = 0.25 and Kd = kd/dt = 0.2 at dt = 0.5 s; errors 1, 0.5, 0.2 from rest
+    # (e₋₁ = e₋₂ = 0)
     c = pid()
     assert c.update(1.0, 0.0, 0.5) == pytest.approx(1.2 + 0.25 + 0.2)           # 1.65
     assert c.update(1.0, 0.5, 0.5) == pytest.approx(1.65 - 0.6 + 0.125 - 0.3)   # 0.875

@@ -1,5 +1,5 @@
-"""NMPC (seed 002): the 12-state model against the simulator's physics, the solver's bounds and
-blocking, a 1 m step on the simulator's dynamics, and the watchdog falling back to the PID."""
+"""NMPC (the NMPC chapter): the 12-state model against the simulator's physics, the solver's bounds
+and blocking, a 1 m step on the simulator's dynamics, and the watchdog falling back to the PID."""
 from __future__ import annotations
 
 import math
@@ -196,8 +196,8 @@ def test_state_vector_uses_321_euler_angles():
 
 
 def test_the_reference_preview_tracks_a_circle_without_lag():
-    # r = 5 m at 0.5 rad/s (2.5 m/s, seed 002's circle), the setpoint carrying its velocity and
-    # acceleration as a trajectory does. The preview extrapolates them over the horizon; a
+    # r = 5 m at 0.5 rad/s (2.5 m/s, the NMPC chapter's circle), the setpoint carrying its velocity
+    # and acceleration as a trajectory does. The preview extrapolates them over the horizon; a
     # reference held constant over it trailed the circle by 0.57 s (≈ 1.4 m) in SITL.
     r, w = 5.0, 0.5
 

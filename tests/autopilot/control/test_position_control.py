@@ -146,9 +146,10 @@ def test_north_acceleration_facing_east_rolls_left(airframe):
     assert (roll, pitch, yaw) == pytest.approx((math.radians(-20.0), 0.0, math.pi / 2), abs=1e-12)
 
 
-def test_attitude_from_acceleration_generalises_the_seed_formula(airframe):
-    # seed 001 eq. (4) in NED: θ = atan(−a_f / (g − a_z)), φ = atan(cos θ · a_r / (g − a_z)),
-    # a_f / a_r the acceleration along / across the heading ψ (vertical coupling: DECOUPLE = 0)
+def test_attitude_from_acceleration_generalises_the_papers_formula(airframe):
+    # the quadrotor modelling paper's eq. (4) in NED: θ = atan(−a_f / (g − a_z)),
+    # φ = atan(cos θ · a_r / (g − a_z)), a_f / a_r the acceleration along / across the heading ψ
+    # (vertical coupling: DECOUPLE = 0)
     pc = ctl(airframe, acc_decouple=0)
     ax, ay, az, psi = 1.2, -0.7, -0.5, 0.8
     a_f = ax * math.cos(psi) + ay * math.sin(psi)

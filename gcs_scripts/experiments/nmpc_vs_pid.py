@@ -1,11 +1,11 @@
-"""Seed 002 (NMPC vs cascaded PID): circle r = 5 m and figure-eight x = 5 sin(0.5 t),
-y = 3.5 sin(t) tracking, 10° attitude disturbances while hovering, the 6-state vs 12-state
-NMPC cost, and all of it with the simulator's sensor noise on and off.
+"""*Quadrotor Controllers*, the thesis chapter comparing NMPC with cascaded PID: circle r = 5 m and
+figure-eight x = 5 sin(0.5 t), y = 3.5 sin(t) tracking, 10° attitude disturbances while hovering,
+the 6-state vs 12-state NMPC cost, and all of it with the simulator's sensor noise on and off.
 
 Every test is a SITL flight in OFFBOARD: the paths as time-parameterised position + velocity +
 acceleration setpoints, the disturbances as an attitude target of 10° (flown by the cascade's
-attitude stage, see seed000) released to a position hold — the seed perturbs the angle of its
-simulated state; a real vehicle has to be put there.
+attitude stage, see composite_pid) released to a position hold — the chapter perturbs the angle of
+its simulated state; a real vehicle has to be put there.
 """
 from __future__ import annotations
 
@@ -21,11 +21,13 @@ from .metrics import kick_recovery, lag_s, rms_ned, step_3axis, tracking, window
 from .report import Section, fmt, gap_cell
 from .runner import FlightSpec
 
-NAME = "seed002"
-TITLE = "Seed 002 — NMPC vs cascaded PID: tracking, disturbances, cost, noise"
+NAME = "nmpc_vs_pid"
+ALIAS = "seed002"                # the old name, still accepted by --only
+PAPER = "Quadrotor Controllers"
+TITLE = f"{PAPER} — NMPC vs cascaded PID: tracking, disturbances, cost, noise"
 ALT_M = 5.0
 HOLD = (0.0, 0.0, -ALT_M)
-CIRCLE_OMEGA_RADPS = 0.5        # the seed gives no speed: the figure-eight's 4π s period
+CIRCLE_OMEGA_RADPS = 0.5        # the chapter gives no speed: the figure-eight's 4π s period
 KICKS = {"roll": (10.0, 0.0, 0.0), "pitch": (0.0, 10.0, 0.0), "yaw": (0.0, 0.0, 10.0),
          "all three": (10.0, 10.0, 10.0)}
 STEP_NED_M = (1.0, 1.0, -1.0)   # 1 m north, east and up at once
@@ -83,22 +85,22 @@ def _spec(name, ctrl, states, noise, quick, which=("circle", "figure-eight"),
 
 def flight_specs(quick: bool):
     if quick:
-        return [_spec("seed002_pid_noise", 0, 12, True, True, kicks=("all three",)),
-                _spec("seed002_nmpc12_noise", 2, 12, True, True, kicks=("all three",)),
-                _spec("seed002_nmpc6_noise", 2, 6, True, True, which=("figure-eight",),
+        return [_spec(f"{NAME}_pid_noise", 0, 12, True, True, kicks=("all three",)),
+                _spec(f"{NAME}_nmpc12_noise", 2, 12, True, True, kicks=("all three",)),
+                _spec(f"{NAME}_nmpc6_noise", 2, 6, True, True, which=("figure-eight",),
                       kicks=()),
-                _spec("seed002_nmpc12_quiet", 2, 12, False, True, which=("circle",),
+                _spec(f"{NAME}_nmpc12_quiet", 2, 12, False, True, which=("circle",),
                       kicks=("all three",), step=False)]
-    return [_spec("seed002_pid_noise", 0, 12, True, False),
-            _spec("seed002_nmpc12_noise", 2, 12, True, False),
-            _spec("seed002_nmpc6_noise", 2, 6, True, False, kicks=()),
-            _spec("seed002_pid_quiet", 0, 12, False, False),
-            _spec("seed002_nmpc12_quiet", 2, 12, False, False)]
+    return [_spec(f"{NAME}_pid_noise", 0, 12, True, False),
+            _spec(f"{NAME}_nmpc12_noise", 2, 12, True, False),
+            _spec(f"{NAME}_nmpc6_noise", 2, 6, True, False, kicks=()),
+            _spec(f"{NAME}_pid_quiet", 0, 12, False, False),
+            _spec(f"{NAME}_nmpc12_quiet", 2, 12, False, False)]
 
 
 def _key(flight_name: str):
-    """'seed002_nmpc12_noise' → ('nmpc12', 'noise')."""
-    _, ctrl, noise = flight_name.split("_")
+    """'nmpc_vs_pid_nmpc12_noise' → ('nmpc12', 'noise')."""
+    ctrl, noise = flight_name.removeprefix(NAME + "_").split("_")
     return ctrl, noise
 
 
@@ -152,7 +154,7 @@ class Tracked:
     ekf_rms_ned_m: tuple
 
 
-SEED_TRACK = {("pid", "circle"): "errors x 12 %, y 4 %, z 0.5 %",
+PAPER_TRACK = {("pid", "circle"): "errors x 12 %, y 4 %, z 0.5 %",
               ("pid", "figure-eight"): "no overshoot; ~12 % error in x and y; z 0.5 %",
               ("nmpc12", "figure-eight"): "overshoot x 15.02 %; z steady error 0.3 m (0.3 %)",
               ("nmpc6", "figure-eight"): "6-state: responses delayed ≈ 1.33 s"}
@@ -162,8 +164,8 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
     sec = Section(NAME, TITLE)
     sec.text(__doc__.split("\n\n", 1)[1])
     sec.text(f"""
-Set-up: hover at {ALT_M:.0f} m (the seed: 100 m), the circle r = 5 m at
-{CIRCLE_OMEGA_RADPS} rad/s (the seed gives no speed; this matches the figure-eight's 4π s
+Set-up: hover at {ALT_M:.0f} m (the chapter: 100 m), the circle r = 5 m at
+{CIRCLE_OMEGA_RADPS} rad/s (the chapter gives no speed; this matches the figure-eight's 4π s
 period, ≈ 2.5 m/s), the figure-eight x = 5 sin(0.5 t) north, y = 3.5 sin(t) east. Errors are
 ground truth minus the reference at the same simulated instant (so the EKF's error is
 included; its share is listed), {'one lap' if quick else 'the second of two laps'}. The
@@ -171,7 +173,7 @@ NMPC's wall-clock budget (QS_NMPC_BUDGET) is raised to 1 s so that a loaded host
 the flight to the PID (in lockstep a slow solve costs wall time only); the "NMPC share"
 column checks who really flew.
 """)
-    recs = {_key(n): r for n, r in records.items() if n.startswith("seed002_")}
+    recs = {_key(n): r for n, r in records.items() if n.startswith(NAME + "_")}
     paths = _paths(_laps(quick))
 
     # -- tracking --------------------------------------------------------------------------
@@ -196,21 +198,21 @@ column checks who really flew.
                          " / ".join(fmt(v, ".2f") for v in got.ekf_rms_ned_m),
                          _nmpc_share(rec.fd, s.t0_s, s.t1_s) if ctrl != "pid" else "—",
                          gap_cell(rec.max_setpoint_gap_s(s.t0_s, s.t1_s)),
-                         SEED_TRACK.get((ctrl, pname), "—")])
+                         PAPER_TRACK.get((ctrl, pname), "—")])
     sec.table("Tracking, sensor noise on (simulator defaults): the EKF's position against "
               "the reference, and the truth's",
               ["controller", "path", "RMS N/E/D m", "max N/E/D m", "RMS % of amplitude N/E",
                "overshoot N/E %", "lag s", "truth: RMS 3D m", "EKF error RMS N/E/D m",
-               "NMPC share", "max setpoint gap s", "seed 002"],
+               "NMPC share", "max setpoint gap s", "chapter"],
               rows,
-              note="Errors are the EKF position (what the controller flies on; the seed's "
+              note="Errors are the EKF position (what the controller flies on; the chapter's "
                    "simulation has ideal state feedback) minus the reference at the same "
                    "instant; \"truth\" adds the EKF's own error. Overshoot: how far beyond "
                    "the reference's extreme, in % of its amplitude (north 5 m; east 5 m "
                    "circle, 3.5 m figure-eight). Lag: the time shift that best aligns the "
-                   "horizontal response with the reference. The seed's \"12 %\" and "
+                   "horizontal response with the reference. The chapter's \"12 %\" and "
                    "\"15.02 %\" are read as per-axis error and overshoot relative to the "
-                   "amplitude; the seed does not define them. Max setpoint gap: the longest "
+                   "amplitude; the chapter does not define them. Max setpoint gap: the longest "
                    "simulated time the vehicle flew without a new setpoint (nominal 0.02 s); "
                    "at --speed max the simulation does not wait for the script, so when the "
                    "loaded host takes the CPU from it the vehicle chases a stale point and the "
@@ -230,8 +232,8 @@ column checks who really flew.
             ax.set_title(pname)
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
-        sec.figure(fig, out_dir, "seed002_tracking_xy.png",
-                   "Seed 002 tracking seen from above: reference vs flown (EKF position), "
+        sec.figure(fig, out_dir, "nmpc_vs_pid_tracking_xy.png",
+                   "NMPC vs PID tracking seen from above: reference vs flown (EKF position), "
                    "noise on")
         fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
         pname = "figure-eight"
@@ -253,8 +255,8 @@ column checks who really flew.
         axes[0].legend(fontsize=8, loc="upper right")
         axes[2].set_xlabel("time since the figure-eight started (s)")
         axes[0].set_title("Figure-eight per axis (EKF position, noise on)")
-        sec.figure(fig, out_dir, "seed002_figure_eight_axes.png",
-                   "Seed 002 figure-eight per axis: PID, NMPC 12-state, NMPC 6-state")
+        sec.figure(fig, out_dir, "nmpc_vs_pid_figure_eight_axes.png",
+                   "NMPC vs PID figure-eight per axis: PID, NMPC 12-state, NMPC 6-state")
 
     # -- disturbances ----------------------------------------------------------------------
     rows, kick_curves = [], {}
@@ -282,7 +284,7 @@ column checks who really flew.
     sec.table("10° attitude disturbances while hovering (released at t = 0 to a position hold)",
               ["controller", "noise", "disturbance", "angles at release °", "level ±2° s",
                "max drift m", "back within 0.2 m s", "max height error m", "NMPC share"], rows,
-              note="Seed 002: the NMPC \"recovers its initial state of hovering\" (all three "
+              note="The chapter: the NMPC \"recovers its initial state of hovering\" (all three "
                    "angles: within 70 s, no vibration; single angles leave 1e-14-level "
                    "oscillations), the PID \"was able to recover quickly\" — no numbers to "
                    "compare. Angles are the truth; drift and height error the EKF position "
@@ -306,8 +308,8 @@ column checks who really flew.
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7, ncol=2, loc="upper right")
         axes[-1, 0].set_xlabel("time since the release (s); before 0: the attitude target")
-        sec.figure(fig, out_dir, "seed002_disturbances.png",
-                   "Seed 002 disturbances: attitude (truth), PID solid, NMPC dashed, noise on")
+        sec.figure(fig, out_dir, "nmpc_vs_pid_disturbances.png",
+                   "NMPC vs PID disturbances: attitude (truth), PID solid, NMPC dashed, noise on")
 
     # -- 6- vs 12-state cost ---------------------------------------------------------------
     rows, step_curves = [], {}
@@ -333,8 +335,8 @@ column checks who really flew.
     sec.table("NMPC cost on 12 states (positions, angles and their rates) vs 6 (positions and "
               "angles only; QS_NMPC_STATES), PID for reference, noise on",
               ["controller", "figure-eight lag s", "figure-eight RMS 3D m", "step overshoot N %",
-               "E %", "up %", "rise N s", "rise E s", "rise up s", "seed 002"], rows,
-              note="Step: 1 m north, east and up at once from the hover. The seed's numbers "
+               "E %", "up %", "rise N s", "rise E s", "rise up s", "chapter"], rows,
+              note="Step: 1 m north, east and up at once from the hover. The chapter's numbers "
                    "are for its (unspecified) reference on its 24 kg VTOL model.")
     if step_curves:
         fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), sharey=False)
@@ -349,8 +351,8 @@ column checks who really flew.
             ax.grid(True, alpha=0.3)
         axes[0].set_ylabel("position (m, EKF)")
         axes[0].legend(fontsize=8)
-        sec.figure(fig, out_dir, "seed002_steps.png",
-                   "Seed 002 position steps: PID, NMPC 12-state, NMPC 6-state (noise on)")
+        sec.figure(fig, out_dir, "nmpc_vs_pid_steps.png",
+                   "NMPC vs PID position steps: PID, NMPC 12-state, NMPC 6-state (noise on)")
 
     # -- noise on vs off -------------------------------------------------------------------
     rows, noise_curves = [], {}
@@ -387,7 +389,7 @@ column checks who really flew.
               ["controller", "sensor noise", "circle RMS 3D m (EKF / truth)",
                "figure-eight RMS 3D m (EKF / truth)",
                "all-three disturbance: level s", "EKF error RMS N/E/D m (whole flight)",
-               "max setpoint gap s (paths)", "seed 002"], rows,
+               "max setpoint gap s (paths)", "chapter"], rows,
               note="With noise off the EKF's error vanishes, so the truth's error equals the "
                    "EKF's: the difference between the two columns is what the sensor noise "
                    "costs. Controller-side errors barely change; where a noise-off row is "
@@ -404,6 +406,6 @@ column checks who really flew.
         ax.set_title("Circle r = 5 m: tracking error with sensor noise on and off")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-        sec.figure(fig, out_dir, "seed002_noise.png",
-                   "Seed 002 circle tracking error, sensor noise on (solid) vs off (dashed)")
+        sec.figure(fig, out_dir, "nmpc_vs_pid_noise.png",
+                   "NMPC vs PID circle tracking error, sensor noise on (solid) vs off (dashed)")
     return sec

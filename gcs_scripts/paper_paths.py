@@ -1,10 +1,12 @@
-"""The reference paths of the seed documents, as horizontal waypoints in metres (north, east)
+"""The reference paths of the source papers, as horizontal waypoints in metres (north, east)
 relative to home. The papers write them in an (x, y) plane; we take x as north and y as east.
 
-Seed 001 flies a square, a cross, a lemniscate and a circle (sizes not given in the paper; we
-pick 10 m so the vehicle clearly leaves GPS noise and PX4's acceptance radius behind) and
-hovers at 1 m. Seed 002 flies a circle of radius 5 m and the figure-eight
-x = 5 sin(0.5 t), y = 3.5 sin(t) over one period 0 ≤ t < 4π.
+*Mechanical Modeling, Control and Simulation of a Quadrotor UAV* (``quadrotor_model_*``) flies
+a square, a cross, a lemniscate and a circle (sizes not given in the paper; we pick 10 m so the
+vehicle clearly leaves GPS noise and PX4's acceptance radius behind) and hovers at 1 m.
+*Quadrotor Controllers*, the NMPC vs cascaded PID chapter (``nmpc_vs_pid_*``), flies a circle
+of radius 5 m and the figure-eight x = 5 sin(0.5 t), y = 3.5 sin(t) over one period
+0 ≤ t < 4π.
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ Point = tuple[float, float]   # (north_m, east_m)
 
 
 @dataclass(frozen=True)
-class SeedPath:
+class PaperPath:
     name: str
     description: str
     altitude_m: float              # above home, for every waypoint
@@ -59,26 +61,28 @@ def figure_eight_times(samples: int = 24) -> tuple[float, ...]:
 
 
 def figure_eight(samples: int = 24) -> tuple[Point, ...]:
-    """Seed 002's infinity sign x = 5 sin(0.5 t), y = 3.5 sin(t)."""
+    """The NMPC chapter's infinity sign x = 5 sin(0.5 t), y = 3.5 sin(t)."""
     return tuple((5.0 * math.sin(0.5 * t), 3.5 * math.sin(t)) for t in figure_eight_times(samples))
 
 
 PATH_ALTITUDE_M = 5.0
 
-SEED_PATHS = (
+PAPER_PATHS = (
     # The generic test mission the issues name ("quadsitl fly mission_files/square.plan").
-    SeedPath("square", "square: 10 m legs at 5 m (seed 001's square)", PATH_ALTITUDE_M,
-             square()),
-    SeedPath("seed001_square", "seed 001 square: 10 m legs at 5 m", PATH_ALTITUDE_M, square()),
-    SeedPath("seed001_cross", "seed 001 cross: 10 m arms at 5 m", PATH_ALTITUDE_M, cross()),
-    SeedPath("seed001_lemniscate", "seed 001 lemniscate of Bernoulli a = 10 m, 16 samples, 5 m",
-             PATH_ALTITUDE_M, lemniscate()),
-    SeedPath("seed001_circle_r10", "seed 001 circle r = 10 m, 16 samples, 5 m", PATH_ALTITUDE_M,
-             circle(10.0)),
-    SeedPath("seed001_hover_1m", "seed 001 hover: takeoff to 1 m, hold 10 s, land", 1.0,
-             ((0.0, 0.0),), hold_s=10.0),
-    SeedPath("seed002_circle_r5", "seed 002 circle r = 5 m, 16 samples, 5 m", PATH_ALTITUDE_M,
-             circle(5.0)),
-    SeedPath("seed002_figure_eight", "seed 002 figure-eight x = 5 sin(0.5t), y = 3.5 sin(t), "
-             "24 samples over 0 ≤ t < 4π, 5 m", PATH_ALTITUDE_M, figure_eight()),
+    PaperPath("square", "square: 10 m legs at 5 m (the quadrotor modelling paper's square)",
+              PATH_ALTITUDE_M, square()),
+    PaperPath("quadrotor_model_square", "quadrotor modelling paper square: 10 m legs at 5 m",
+              PATH_ALTITUDE_M, square()),
+    PaperPath("quadrotor_model_cross", "quadrotor modelling paper cross: 10 m arms at 5 m",
+              PATH_ALTITUDE_M, cross()),
+    PaperPath("quadrotor_model_lemniscate", "quadrotor modelling paper lemniscate of Bernoulli "
+              "a = 10 m, 16 samples, 5 m", PATH_ALTITUDE_M, lemniscate()),
+    PaperPath("quadrotor_model_circle_r10", "quadrotor modelling paper circle r = 10 m, "
+              "16 samples, 5 m", PATH_ALTITUDE_M, circle(10.0)),
+    PaperPath("quadrotor_model_hover_1m", "quadrotor modelling paper hover: takeoff to 1 m, "
+              "hold 10 s, land", 1.0, ((0.0, 0.0),), hold_s=10.0),
+    PaperPath("nmpc_vs_pid_circle_r5", "NMPC chapter circle r = 5 m, 16 samples, 5 m",
+              PATH_ALTITUDE_M, circle(5.0)),
+    PaperPath("nmpc_vs_pid_figure_eight", "NMPC chapter figure-eight x = 5 sin(0.5t), "
+              "y = 3.5 sin(t), 24 samples over 0 ≤ t < 4π, 5 m", PATH_ALTITUDE_M, figure_eight()),
 )

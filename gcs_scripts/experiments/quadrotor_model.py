@@ -1,12 +1,13 @@
-"""Seed 001 (mechanical model + hierarchical PID): hover to 1 m from an initial attitude of
-(0.2, 0.2, 0.2) rad, and the square, cross, lemniscate and circle paths in 3D vs the plan.
+"""*Mechanical Modeling, Control and Simulation of a Quadrotor UAV* (hierarchical PID): hover to 1 m
+from an initial attitude of (0.2, 0.2, 0.2) rad, and the square, cross, lemniscate and circle paths
+in 3D vs the plan.
 
-The seed's vehicle has no ground and starts in the air at that attitude. Ours starts on the
+The paper's vehicle has no ground and starts in the air at that attitude. Ours starts on the
 simulator's holding stand (simulator/rig.py, SIM_RIG_*): held still 1 m above the ground at
 (0.2, 0.2, 0.2) rad, where the autopilot boots, aligns its EKF and arms, its motors idling. At
 the release the stand lets go and the position setpoint is 1 m above the release point with
-yaw 0 — the seed's "reach 1 m and level from 0.2 rad", from rest. The motors start from idle
-at the release, so the vehicle first drops a little (their 30 ms lag), which the seed's ideal
+yaw 0 — the paper's "reach 1 m and level from 0.2 rad", from rest. The motors start from idle
+at the release, so the vehicle first drops a little (their 30 ms lag), which the paper's ideal
 actuators do not.
 """
 from __future__ import annotations
@@ -16,7 +17,7 @@ import math
 import numpy as np
 import matplotlib.pyplot as plt
 
-from gcs_scripts import seed_paths
+from gcs_scripts import paper_paths
 from gcs_scripts.flights import (PathPoint, PositionTarget, circle_path, lemniscate_path,
                                  polyline_path)
 from quadsitl.step_metrics import step_metrics
@@ -25,8 +26,10 @@ from .metrics import kick_recovery, rms_ned, tracking, window
 from .report import Section, fmt, gap_cell
 from .runner import FlightSpec
 
-NAME = "seed001"
-TITLE = "Seed 001 — hover from 0.2 rad, and path tracking in 3D"
+NAME = "quadrotor_model"
+ALIAS = "seed001"                # the old name, still accepted by --only
+PAPER = "Mechanical Modeling, Control and Simulation of a Quadrotor UAV"
+TITLE = f"{PAPER} — hover from 0.2 rad, and path tracking in 3D"
 START_RPY_RAD = (0.2, 0.2, 0.2)
 CLIMB_M, STAND_ALT_M, PATH_ALT_M = 1.0, 1.0, 5.0
 RELEASE_AFTER_S = 0.2          # idle on the stand this long in OFFBOARD, then let go
@@ -37,8 +40,8 @@ def paths(quick: bool):
     speed = 2.5 if quick else 2.0
     lem_period = 8.0 if quick else 26.0           # ≈ 2 m/s along a = 10 m
     circ_omega = speed / size
-    return [polyline_path(seed_paths.square(size), speed, PATH_ALT_M, "square"),
-            polyline_path(seed_paths.cross(size), speed, PATH_ALT_M, "cross"),
+    return [polyline_path(paper_paths.square(size), speed, PATH_ALT_M, "square"),
+            polyline_path(paper_paths.cross(size), speed, PATH_ALT_M, "cross"),
             lemniscate_path(size, lem_period, PATH_ALT_M, "lemniscate"),
             circle_path(size, circ_omega, 1.0, PATH_ALT_M, name="circle")]
 
@@ -64,14 +67,14 @@ def _script(quick: bool):
 def flight_specs(quick: bool):
     stand = {"SIM_RIG_REL": 1e6, "SIM_RIG_ALT": STAND_ALT_M, "SIM_RIG_ROLL": START_RPY_RAD[0],
              "SIM_RIG_PITCH": START_RPY_RAD[1], "SIM_RIG_YAW": START_RPY_RAD[2]}
-    return [FlightSpec("seed001", _script(quick), controller=0, sim_params=stand,
+    return [FlightSpec(NAME, _script(quick), controller=0, sim_params=stand,
                        takeoff_alt_m=None)]
 
 
 def analyse(records, out_dir: str, quick: bool) -> Section:
     sec = Section(NAME, TITLE)
     sec.text(__doc__.split("\n\n", 1)[1])
-    rec = records.get("seed001")
+    rec = records.get(NAME)
     if rec is None:
         return sec
     fd = rec.fd
@@ -98,7 +101,7 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
                        hover_final_alt_m=float(climb[-1]), hover_drop_m=float(-climb.min()))
     sec.table("Hover: released from the stand at the attitude below, position setpoint 1 m "
               "above the release point, yaw 0 (PID cascade, SITL flight)",
-              ["quantity", "ours", "seed 001"],
+              ["quantity", "ours", "paper"],
               [["attitude at release (roll, pitch, yaw)",
                 ", ".join(f"{a:.1f}°" for a in start_rpy), "(11.5°, 11.5°, 11.5°) = 0.2 rad"],
                ["drop before the motors catch it (truth)", fmt(float(-climb.min()), ".3f", " m"),
@@ -135,8 +138,9 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
     axes[1].set_xlabel("time since the release (s)")
     axes[1].grid(True, alpha=0.3)
     axes[1].legend(fontsize=8)
-    axes[0].set_title("Seed 001 hover: released at (0.2, 0.2, 0.2) rad, level 1 m higher")
-    sec.figure(fig, out_dir, "seed001_hover.png", "Seed 001 hover test on the SITL vehicle")
+    axes[0].set_title("Hover: released at (0.2, 0.2, 0.2) rad, level 1 m higher")
+    sec.figure(fig, out_dir, "quadrotor_model_hover.png",
+               "The quadrotor modelling paper's hover test on the SITL vehicle")
 
     rows = []
     fig = plt.figure(figsize=(11, 9))
@@ -169,22 +173,23 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
         ax.set_title(f"{p.name}: RMS cross-track {te.cross_track_rms_m:.2f} m (EKF), "
                      f"{tr.cross_track_rms_m:.2f} m (truth)", fontsize=9)
         ax.legend(fontsize=7)
-    sec.figure(fig, out_dir, "seed001_paths_3d.png",
-               "Seed 001 paths in 3D: plan vs flown (ground truth), PID cascade, OFFBOARD")
+    sec.figure(fig, out_dir, "quadrotor_model_paths_3d.png",
+               "The quadrotor modelling paper's paths in 3D: plan vs flown (ground truth), "
+               "PID cascade, OFFBOARD")
     size = 3 if quick else 10
     sec.table(f"Paths at {PATH_ALT_M:.0f} m, {size} m size, streamed as OFFBOARD position + "
               "velocity + acceleration setpoints (time-parameterised); each cell EKF / truth",
               ["path", "duration", "cross-track RMS m", "cross-track max m",
                "time-error RMS m", "EKF error RMS N, E, D m", "max setpoint gap s",
-               "seed 001"],
+               "paper"],
               rows,
               note="Cross-track: distance to the planned curve whatever the timing; time "
                    "error: distance to where the reference is at that instant (includes the "
                    "lag). EKF: the position the controller flies on, comparable with the "
-                   "seed's ideal sensors; truth: where the vehicle really was, off by the "
-                   "EKF's error (GPS and barometer), which no controller can see. The seed "
+                   "paper's ideal sensors; truth: where the vehicle really was, off by the "
+                   "EKF's error (GPS and barometer), which no controller can see. The paper "
                    "gives only figures, no numbers, and no sizes (10 m here, as "
-                   "mission_files/seed001_*). Max setpoint gap: the longest simulated time "
+                   "mission_files/quadrotor_model_*). Max setpoint gap: the longest simulated time "
                    "without a new setpoint (nominal 0.02 s; ⚠ over 0.2 s: the loaded host held "
                    "the script back while the simulation ran on, and the error shows it).")
     return sec

@@ -1,10 +1,10 @@
-"""Seed 000 (predictive-PID composite): the 10° pitch step, the 10° → 8° setpoint change at
-5 s and a step disturbance at 5 s — PID vs MPC vs composite.
+"""*Research on Predictive-PID Composite Control for Quadrotor Drones*: the 10° pitch step, the
+10° → 8° setpoint change at 5 s and a step disturbance at 5 s — PID vs MPC vs composite.
 
 Two sources, said apart in the report:
 * SITL flights: OFFBOARD SET_ATTITUDE_TARGET pitch 10° (then 8°), and 10° again with a
   0.05 N·m pitch torque step from the simulator (SIM_DIST_TY) 5 s in; flown once by the
-  PX4-structured cascade (QS_CTRL 0) and three times by seed 000's controller (QS_CTRL 1, whose
+  PX4-structured cascade (QS_CTRL 0) and three times by the paper's controller (QS_CTRL 1, whose
   attitude channels fly attitude targets themselves) in its PID-only, DMC-only and composite
   modes (QS_CP_MODE, set for the test segments only: takeoff and repositioning fly composite);
 * the same tests in process (pitch_models: the linear channel and the full dynamics).
@@ -25,15 +25,17 @@ from .metrics import window
 from .report import Section, fmt
 from .runner import FlightSpec
 
-NAME = "seed000"
-TITLE = "Seed 000 — pitch step: PID vs MPC vs composite"
+NAME = "composite_pid"
+ALIAS = "seed000"                # the old name, still accepted by --only
+PAPER = "Research on Predictive-PID Composite Control for Quadrotor Drones"
+TITLE = f"{PAPER} — pitch step: PID vs MPC vs composite"
 STEP_DEG, CHANGE_DEG = 10.0, 8.0
 TORQUE_DIST_NM = 0.05            # the "step disturbance of magnitude 1", as a torque (see text)
 TAKEOFF_ALT_M = 10.0
 
 
 def _step_s(quick: bool) -> float:
-    return 2.0 if quick else 5.0     # the seed changes the setpoint at 5 s
+    return 2.0 if quick else 5.0     # the paper changes the setpoint at 5 s
 
 
 # The SITL flights: (metrics key, row label, QS_CTRL, QS_CP_MODE during the tests or None).
@@ -44,7 +46,7 @@ SITL_FLIGHTS = (("cascade", "PX4-style cascade (PID)", 0, None),
 
 
 def _flight_name(key: str) -> str:
-    return f"seed000_pitch_{key}"
+    return f"{NAME}_pitch_{key}"
 
 
 def _script(step_s: float, cp_mode: int | None):
@@ -90,11 +92,11 @@ def flight_specs(quick: bool):
             for key, _, ctrl, mode in SITL_FLIGHTS]
 
 
-SEED_COLS = ("seed: overshoot", "seed: settling", "seed: ss error", "seed: robustness")
+PAPER_COLS = ("paper: overshoot", "paper: settling", "paper: ss error", "paper: robustness")
 
 
-def _seed_cells(name: str):
-    row = pm.SEED_000_TABLE.get(name)
+def _paper_cells(name: str):
+    row = pm.PAPER_TABLE.get(name)
     if row is None:
         return ["—"] * 4
     return [f"~{row[0]:.0f} %", f"~{row[1]:.1f} s", row[2], row[3]]
@@ -161,9 +163,9 @@ def _sitl_figure(sec: Section, traces, step_s: float, out_dir: str) -> None:
         ax.legend(loc="lower right", fontsize=8)
     axes[1].set_xlabel("time since the segment began (s)")
     fig.tight_layout()
-    sec.figure(fig, out_dir, "seed000_sitl_pitch.png",
-               "Seed 000 on the SITL vehicle, four controllers: pitch step, setpoint change "
-               "and torque step")
+    sec.figure(fig, out_dir, "composite_pid_sitl_pitch.png",
+               "The predictive-PID paper's pitch tests on the SITL vehicle, four controllers: "
+               "pitch step, setpoint change and torque step")
 
 
 def analyse(records, out_dir: str, quick: bool) -> Section:
@@ -171,17 +173,17 @@ def analyse(records, out_dir: str, quick: bool) -> Section:
     step_s = _step_s(quick)
     seconds = 7.0 if quick else 10.0    # in process: the 5 s events need a record past 5.5 s
     sec.text(f"""
-Seed 000 steps the pitch channel to 10° and compares PID only, MPC (DMC) only and the
+The paper steps the pitch channel to 10° and compares PID only, MPC (DMC) only and the
 composite (PID for 1.5 s after a setpoint change and while |e| > 0.27, DMC otherwise); then
 changes the setpoint 10° → 8° at t = 5 s, and injects "a step disturbance of magnitude 1" at
-t = 5 s. Metrics are seed 002's definitions (quadsitl/step_metrics.py): rise to 90 %,
+t = 5 s. Metrics are the NMPC chapter's definitions (quadsitl/step_metrics.py): rise to 90 %,
 overshoot in % of the step, settling into ±2 % of the step for good, steady-state error as
-the mean of the last second. The seed gives no units for the disturbance; its angles are in
+the mean of the last second. The paper gives no units for the disturbance; its angles are in
 degrees, so on the linear channel we apply 1° on the measured angle, and because a real
 vehicle is disturbed by torques, {TORQUE_DIST_NM} N·m on the pitch torque everywhere.
 
 **What is a SITL flight here and what is not.** Tables A and A' are SITL flights, one
-vehicle each: the PX4-structured cascade (its attitude P loop and rate PID), and seed 000's
+vehicle each: the PX4-structured cascade (its attitude P loop and rate PID), and the paper's
 controller (`QS_CTRL` 1), whose own pitch, roll and yaw channels fly the attitude targets, in
 its three modes (`QS_CP_MODE` 1 PID only, 2 DMC only, 0 composite, set over MAVLink for the
 test segments). The same controller code is also run in process on the linear channel
@@ -196,7 +198,7 @@ test segments). The same controller code is also run in process on the linear ch
             continue
         row = _sitl_rows(rec, step_s)
         sec.metrics.update({f"pitch_sitl_{key}_{k}": v for k, v in row["metrics"].items()})
-        step_rows.append([label, "10° step", *row["step"], *_seed_cells(label)])
+        step_rows.append([label, "10° step", *row["step"], *_paper_cells(label)])
         step_rows.append([label, f"10° → 8° at {step_s:.0f} s", *row["change"],
                           "—", "—", "—", "—"])
         dist_rows.append([label, *row["dist"],
@@ -206,11 +208,11 @@ test segments). The same controller code is also run in process on the linear ch
         sec.table("A. SITL flights (lockstep, --speed max, EKF), 10° pitch step from hover "
                   "— ground-truth pitch",
                   ["controller", "test", "rise s", "overshoot %", "settle 2 % s", "|ss error|",
-                   *SEED_COLS], step_rows)
+                   *PAPER_COLS], step_rows)
         sec.table(f"A'. SITL flights: {TORQUE_DIST_NM} N·m pitch torque step {step_s:.0f} s "
                   "into a 10° hold (SIM_DIST_TY)",
                   ["controller", "held before − 10°", "peak deviation from it",
-                   "back within ±0.2° of it, s", "left at the end", "seed"], dist_rows,
+                   "back within ±0.2° of it, s", "left at the end", "paper"], dist_rows,
                   note="\"Held before\" is the mean true pitch in the 0.5 s before the torque "
                        "step, minus the 10° target: the EKF's attitude error, which the "
                        "controller cannot see. Deviation, recovery and what is left in the "
@@ -238,7 +240,7 @@ test segments). The same controller code is also run in process on the linear ch
             t3, y3 = runner(make(), lambda tt: sp10, TORQUE_DIST_NM)
             r = recovery(t3, np.degrees(y3), STEP_DEG, 5.0, ref_size=STEP_DEG) \
                 if t3[-1] > 5.5 else None
-            rows.append([name, *cells, *_seed_cells(name)])
+            rows.append([name, *cells, *_paper_cells(name)])
             drows.append([name, cells2[1], cells2[2],
                           fmt(r.peak_deviation, ".3f", "°") if r else "n/a",
                           fmt(r.recovery_time_s, ".3f") if r else "n/a",
@@ -247,10 +249,10 @@ test segments). The same controller code is also run in process on the linear ch
             sec.metrics[f"{key}_overshoot_pct"] = m.overshoot_pct
         sec.table(label + ": 10° pitch step",
                   ["controller", "rise s", "overshoot %", "settle 2 % s", "|ss error|",
-                   *SEED_COLS], rows)
+                   *PAPER_COLS], rows)
         sec.table(label + f": 10° → 8° at 5 s, and {TORQUE_DIST_NM} N·m torque step at 5 s",
                   ["controller", "8° overshoot %", "8° settle s", "torque: peak dev",
-                   "torque: recovery (±0.2°) s", "seed: recovery"], drows)
+                   "torque: recovery (±0.2°) s", "paper: recovery"], drows)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, key, title in ((axes[0], "B", "linear channel"), (axes[1], "C", "full dynamics")):
         for (k, name), (t, y) in curves.items():
@@ -265,24 +267,24 @@ test segments). The same controller code is also run in process on the linear ch
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     axes[0].set_ylabel("pitch (°)")
-    sec.figure(fig, out_dir, "seed000_inprocess_steps.png",
-               "Seed 000 pitch step in process: PID only, MPC only, composite (first 1.5 s; "
+    sec.figure(fig, out_dir, "composite_pid_inprocess_steps.png",
+               "Predictive-PID pitch step in process: PID only, MPC only, composite (first 1.5 s; "
                "the composite is the PID until 1.5 s, so their curves coincide)")
     sec.text("""
-**Ours vs the seed.** Shape agrees, numbers do not. As in the seed, the composite keeps the
+**Ours vs the paper.** Shape agrees, numbers do not. As in the paper, the composite keeps the
 PID's fast rise and overshoot (it *is* the PID for the first 1.5 s) and the MPC's zero
 steady-state error, and it rejects the torque step like the MPC, where the PID alone keeps
 an offset (its integrator, as the incremental PID is tuned here, is slow). Our settling
-times are tenths of a second, the seed's ~3 s: its controllers run on its own model with an
+times are tenths of a second, the paper's ~3 s: its controllers run on its own model with an
 MPC sample interval of 1.0 s, ours at 250 Hz on a 1.5 kg, 450 mm quad with τ = 0.03 s
-motors. Our MPC-only response overshoots ~1 %, not the seed's ~18 %: our DMC uses the
-channel's exact step response at 250 Hz; we do not know what made the seed's overshoot
-(its model, weights and 1 s sample time are all different). With the seed's own pitch
+motors. Our MPC-only response overshoots ~1 %, not the paper's ~18 %: our DMC uses the
+channel's exact step response at 250 Hz; we do not know what made the paper's overshoot
+(its model, weights and 1 s sample time are all different). With the paper's own pitch
 gains (1.2/0.5/0.1) on our channel the PID overshoots far more (`bench/controllers.py`, row
-"PID, seed gains"): the gains do not transfer between airframes. The SITL flight adds what
-the seed's simulation lacks — sensor noise through the EKF, motor lag, an open-loop height
+"PID, paper gains"): the gains do not transfer between airframes. The SITL flight adds what
+the paper's simulation lacks — sensor noise through the EKF, motor lag, an open-loop height
 under an attitude target — so steady-state errors are the noise floor, not zero. In SITL as in
-the seed, the torque step is where the three differ (table A'): the PID alone keeps an offset
+the paper, the torque step is where the three differ (table A'): the PID alone keeps an offset
 (its I term is slow); the DMC and the composite (which is the DMC once |e| < 0.27°) deviate
 least and are back first; the PX4-style cascade, whose rate integrator has to take the torque
 up, deviates most.
