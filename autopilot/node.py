@@ -48,6 +48,7 @@ from quadsitl.airframe import load_airframe
 from quadsitl.mavlink_udp import MavlinkUdp
 from quadsitl.paramspec import ParamError
 from quadsitl.perf import PerfSamples, budget_row
+from quadsitl.ports import api_peer_port, instance_ports
 from quadsitl.signing import KeyStore, Signing, SigningKeyError
 
 MAV_COMP_ID_AUTOPILOT1 = 1
@@ -109,16 +110,18 @@ class AutopilotNode(FlightEvents):
 
         # Boot-relative: the simulator's time may start anywhere (the Unix epoch, say);
         # time_boot_ms in everything the vehicle says starts at 0 on its first sample.
+        ports = instance_ports(cfg.instance)
         self.hal = hal if hal is not None else MavlinkHil.open(
-            cfg.sim or f"udpin:127.0.0.1:{4560 + cfg.instance}", self.sysid, MAV_COMP_ID_AUTOPILOT1,
+            cfg.sim or f"udpin:127.0.0.1:{ports.sim}", self.sysid, MAV_COMP_ID_AUTOPILOT1,
             boot_relative=True)
         self.sim = self.hal.link     # the HIL link also carries a heartbeat; None elsewhere
-        self.gcs = MavlinkUdp("udpin", cfg.gcs_bind, 18570 + cfg.instance, self.sysid,
+        self.gcs = MavlinkUdp("udpin", cfg.gcs_bind, ports.gcs, self.sysid,
                               MAV_COMP_ID_AUTOPILOT1, default_peer=cfg.gcs_remote,
                               multi_peer=True, dialect=mavlink_dev)
-        self.api = MavlinkUdp("udpin", cfg.gcs_bind, 14580 + cfg.instance, self.sysid,
+        self.api = MavlinkUdp("udpin", cfg.gcs_bind, ports.api, self.sysid,
                               MAV_COMP_ID_AUTOPILOT1,
-                              default_peer=cfg.api_remote or ("127.0.0.1", 14540 + cfg.instance),
+                              default_peer=cfg.api_remote or ("127.0.0.1",
+                                                              api_peer_port(cfg.instance)),
                               multi_peer=True, dialect=mavlink_dev)
         self.signing = self._open_signing(cfg.storage_dir)
         self._signing_saved_at = time.monotonic()

@@ -26,7 +26,7 @@ from bench.flight import BENCH_FIRST_INSTANCE, BENCH_INSTANCES  # noqa: E402
 from gcs_scripts.link import LinkError, connect  # noqa: E402
 from gcs_scripts.sim_control import SimControl  # noqa: E402
 from gcs_scripts.sitl import SitlError, SitlVehicle  # noqa: E402
-from quadsitl.lifetime import child_env  # noqa: E402
+from quadsitl.launcher import pin_prefix, start_process, stop_vehicle  # noqa: E402
 from quadsitl.ports import instance_ports, port_free  # noqa: E402
 
 NAN = float("nan")
@@ -42,8 +42,8 @@ class FleetMember(SitlVehicle):
         end = time.monotonic() + timeout_s
         while self.link is None:
             try:
-                self.link = connect(f"udpout:127.0.0.1:{18570 + self.instance}", timeout_s=1.0,
-                                    target_system=self.sysid)
+                self.link = connect(f"udpout:127.0.0.1:{instance_ports(self.instance).gcs}",
+                                    timeout_s=1.0, target_system=self.sysid)
             except LinkError:
                 if time.monotonic() > end:
                     raise SitlError(f"vehicle {self.instance} did not answer") from None
@@ -70,23 +70,13 @@ def start_fleet(n: int, first: int, storage_dir: str, out, pinned: bool
         groups = [([], ["--count", str(n), "--instance", str(first)])]
     else:
         cpus = sorted(os.sched_getaffinity(0))
-        groups = [(["taskset", "-c", str(cpus[k % len(cpus)])], ["--instance", str(first + k)])
+        groups = [(pin_prefix({cpus[k % len(cpus)]}), ["--instance", str(first + k)])
                   for k in range(n)]
-    return [subprocess.Popen(pin + run + args, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
-                             env=child_env())
-            for pin, args in groups]
+    return [start_process(pin + run + args, out, cwd=REPO) for pin, args in groups]
 
 
 def stop_fleet(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)     # quadsitl run stops its vehicles cleanly
-    for p in procs:
-        try:
-            p.wait(60)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+    stop_vehicle(procs, 60.0, signal.SIGINT)     # quadsitl run stops its vehicles cleanly
 
 
 def hover_all(vehicles: list[FleetMember], alt_m: float) -> None:

@@ -22,6 +22,7 @@ import shutil
 import sys
 import tempfile
 import time
+from dataclasses import replace
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
@@ -30,8 +31,8 @@ from gcs_scripts import fly_mission  # noqa: E402
 from gcs_scripts.mission_plan import MissionPlan  # noqa: E402
 from gcs_scripts.progress import StatusOutput  # noqa: E402
 from gcs_scripts.sitl import SitlConfig, SitlError, SitlVehicle, free_instance  # noqa: E402
+from quadsitl.launcher import VehicleSpec, stop_vehicle  # noqa: E402
 from quadsitl.perf import parse_budget_table  # noqa: E402
-from quadsitl.processes import stop_processes  # noqa: E402
 
 BENCH_FIRST_INSTANCE, BENCH_INSTANCES = 200, 20
 CONTROLLERS = (("pid", 0), ("composite", 1), ("nmpc", 2))
@@ -57,20 +58,19 @@ class BenchVehicle(SitlVehicle):
         self.cores = cores
         self.exit_text = ""
 
-    def commands(self) -> tuple[list[str], list[str]]:
-        # pinned from the start (taskset), so each process sees its one CPU when it decides
-        # whether to busy-poll its partner (autopilot/node.py, simulator/node.py spin_s): one
-        # pinned after start-up spins on the core its partner needs
-        pin = [] if self.cores is None else \
-            ["taskset", "-c", ",".join(str(c) for c in sorted(self.cores))]
-        return tuple(pin + [a for a in cmd if a != "--quiet"] for cmd in super().commands())
+    def spec(self) -> VehicleSpec:
+        # pinned from the start (taskset: quadsitl.launcher), so each process sees its one CPU
+        # when it decides whether to busy-poll its partner (autopilot/node.py,
+        # simulator/node.py spin_s): one pinned after start-up spins on the core its partner
+        # needs
+        return replace(super().spec(), quiet=False, cores=self.cores)
 
     def stop(self) -> None:
         # SIGINT: each prints its figures and exits, one after the other: they share one
         # output file, and a line the simulator wrote while the autopilot was printing once
         # landed before the newline of the timing table's last row.
         for p in self.procs:
-            stop_processes([p])
+            stop_vehicle([p])
         if not self._out.closed:
             self.exit_text = self.output(tail_chars=1 << 24)
         super().stop()

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import socket
-import subprocess
 import sys
 import time
 
@@ -23,8 +23,9 @@ sys.path.insert(0, REPO)
 
 from bench.flight import bench_instance  # noqa: E402
 from quadsitl.airframe import load_airframe  # noqa: E402
-from quadsitl.lifetime import child_env  # noqa: E402
-from quadsitl.ports import release_instance  # noqa: E402
+from quadsitl.launcher import (VehicleSpec, release_instance, simulator_command,  # noqa: E402
+                               start_process, stop_vehicle)
+from quadsitl.ports import instance_ports  # noqa: E402
 from simulator.dynamics import IU_CMD, IU_EFF, Stepper, resting_state  # noqa: E402
 
 TICK_HZ = 250.0
@@ -50,15 +51,14 @@ def physics_steps_per_s(seconds: float, compiled: bool = True) -> float:
 def lockstep_round_trips_per_s(seconds: float, core: int | None) -> tuple[float, float]:
     """(round trips per wall second, simulated seconds per wall second)."""
     instance = bench_instance()
-    port = 4560 + instance
+    port = instance_ports(instance).sim
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
     sock.settimeout(10.0)
-    pin = ["taskset", "-c", str(core)] if core is not None else []
     if core is not None:
         os.sched_setaffinity(0, {core})
-    sim = subprocess.Popen(pin + [sys.executable, "-m", "simulator", "--instance", str(instance),
-                                  "--speed", "max", "--quiet"], cwd=REPO, env=child_env())
+    sim = start_process(simulator_command(VehicleSpec(
+        instance, speed="max", quiet=True, cores=None if core is None else {core})), cwd=REPO)
     mav = mavlink2.MAVLink(None, srcSystem=1 + instance, srcComponent=1)
     controls = [0.0] * 16
     trips = 0
@@ -81,8 +81,7 @@ def lockstep_round_trips_per_s(seconds: float, core: int | None) -> tuple[float,
                 break
         wall = time.perf_counter() - t_start
     finally:
-        sim.terminate()
-        sim.wait(10)
+        stop_vehicle([sim], 10.0, signal.SIGTERM)
         sock.close()
         release_instance(instance)
         os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))

@@ -8,8 +8,7 @@ import math
 import os
 import random
 import select
-import subprocess
-import sys
+import signal
 import tempfile
 import time
 from dataclasses import dataclass
@@ -21,10 +20,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
 from fuzz import strategies as fs
-from quadsitl.lifetime import child_env
+from quadsitl import launcher
+from quadsitl.launcher import VehicleSpec, release_instance
 from quadsitl.lockstep import step_pair
 from quadsitl.mavlink_udp import MavlinkUdp
-from quadsitl.ports import claim_instance, release_instance
+from quadsitl.ports import instance_ports
 from quadsitl.signing import Signing
 
 REPO = Path(__file__).resolve().parent.parent
@@ -93,7 +93,8 @@ TICKS_PER_MESSAGE = 4
 def _free_instance() -> int:
     """A vehicle instance with free ports, in the range the tests use (tests/conftest.py says
     why 20..59: no cross-talk through the API link's numbering), leased until ``close``."""
-    i = claim_instance(random.Random().sample(range(20, 60), 40))   # global state: hypothesis's
+    # a Random of its own: the global one is hypothesis's
+    i = launcher.free_instance(random.Random().sample(range(20, 60), 40))
     if i is None:
         raise RuntimeError("no free vehicle instance")
     return i
@@ -190,12 +191,13 @@ class HilLinkTarget:
         # Output to a file: a pipe nobody reads while the run lasts would fill and block it.
         self._out = tempfile.NamedTemporaryFile(prefix="fuzz-hil-ap-", suffix=".txt")
         self._storage = tempfile.TemporaryDirectory(prefix="fuzz-hil-")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "autopilot", "--instance", str(i), "--quiet",
-             "--storage-dir", self._storage.name],
-            cwd=REPO, stdout=self._out, stderr=subprocess.STDOUT, env=child_env())
-        self.hil = MavlinkUdp("udpout", "127.0.0.1", 4560 + i, 1 + i, HIL_COMPONENT_ID)
-        self.gcs = MavlinkUdp("udpout", "127.0.0.1", 18570 + i, 255, 190, dialect=mavlink_dev)
+        self.proc = launcher.start_process(
+            launcher.autopilot_command(VehicleSpec(i, quiet=True,
+                                                   ap_args=("--storage-dir", self._storage.name))),
+            self._out, cwd=str(REPO))
+        ports = instance_ports(i)
+        self.hil = MavlinkUdp("udpout", "127.0.0.1", ports.sim, 1 + i, HIL_COMPONENT_ID)
+        self.gcs = MavlinkUdp("udpout", "127.0.0.1", ports.gcs, 255, 190, dialect=mavlink_dev)
         self._packer = mavlink2.MAVLink(None, srcSystem=1 + i, srcComponent=HIL_COMPONENT_ID)
         self.strategy = fs.hil_ticks(mavlink2)
         self.time_us = fs.EPOCH_US
@@ -285,13 +287,7 @@ class HilLinkTarget:
                 "heartbeat answered"]
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        launcher.stop_vehicle([self.proc], 10.0, signal.SIGTERM)
         self.hil.close()
         self.gcs.close()
         self._out.close()

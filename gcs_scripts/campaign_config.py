@@ -66,6 +66,7 @@ import numpy as np
 from gcs_scripts.mission_file import MissionFileError, read_mission_file
 from quadsitl.airframe import AirframeError, load_airframe, parse_airframe
 from quadsitl.paramspec import ParamError
+from quadsitl.ports import MAX_INSTANCE
 
 DESIGNS = ("grid", "monte_carlo")
 CONTROLLERS = {"pid": 0, "composite": 1, "nmpc": 2}
@@ -332,7 +333,7 @@ def parse_campaign(doc: dict, path: str) -> Campaign:
     camp.speed = _speed(c.get("speed", "max"), f"{w}.speed")
     camp.timeout_s = _number(c.get("timeout_s", 300.0), f"{w}.timeout_s", 1.0, 86_400.0)
     camp.first_instance = _integer(c.get("first_instance", 140), f"{w}.first_instance", 0,
-                                   65535 - 18570 - MAX_INSTANCES)
+                                   MAX_INSTANCE - MAX_INSTANCES)
     pin = c.get("pin_cpus", True)
     if not isinstance(pin, bool):
         raise CampaignError(f"{w}.pin_cpus: expected true or false, got {pin!r}")

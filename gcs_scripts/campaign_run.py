@@ -6,7 +6,7 @@ dying, a timeout, an exception here) it returns a record whose ``status`` is ``c
 processes on loopback UDP) and the flight is ``gcs_scripts.fly_mission.fly`` — the operator
 tool's own code — on its GCS link.
 
-Instances: every run leases its instance's ports (``quadsitl.ports.claim_instance``: a
+Instances: every run leases its instance's ports (``quadsitl.launcher.free_instance``: a
 ``fcntl.flock``'ed file a port) from choosing it until its processes are gone, and takes an
 instance only if its ports are free too; so any number of workers on one machine (from any
 number of campaigns, clusters or test runs) never race for one, and a worker that dies frees
@@ -21,6 +21,7 @@ import os
 import tempfile
 import time
 import traceback
+from dataclasses import replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -32,7 +33,7 @@ from gcs_scripts.progress import StatusOutput
 from gcs_scripts.sim_control import PLACE_COMMANDS, target_ned
 from gcs_scripts.sitl import SitlConfig, SitlError, SitlVehicle
 from quadsitl.geodesy import LocalTangentPlane
-from quadsitl.ports import claim_instance, release_instance
+from quadsitl.launcher import VehicleSpec, free_instance, release_instance
 from quadsitl.processes import process_died
 
 HOME = (47.397742, 8.545594, 488.0)    # the simulator's default home (SitlVehicle's)
@@ -60,16 +61,13 @@ class InstanceLock:
         self.instance: int | None = None
 
     def acquire(self) -> int:
-        end = time.monotonic() + self.wait_s
-        while True:
-            i = claim_instance(range(self.first, self.first + self.count))
-            if i is not None:
-                self.instance = i
-                return i
-            if time.monotonic() > end:
-                raise SitlError(f"no free vehicle instance in {self.first}.."
-                                f"{self.first + self.count - 1} after {self.wait_s:g} s")
-            time.sleep(0.2)
+        i = free_instance(range(self.first, self.first + self.count), wait_s=self.wait_s,
+                          retry_s=0.2)
+        if i is None:
+            raise SitlError(f"no free vehicle instance in {self.first}.."
+                            f"{self.first + self.count - 1} after {self.wait_s:g} s")
+        self.instance = i
+        return i
 
     def release(self) -> None:
         if self.instance is not None:
@@ -156,11 +154,8 @@ class CampaignVehicle(SitlVehicle):
         finally:
             _LIVE.discard(self)
 
-    def commands(self):
-        ap, sim = super().commands()
-        if self.sim_airframe:
-            sim[sim.index("--airframe") + 1] = self.sim_airframe
-        return ap, sim
+    def spec(self) -> VehicleSpec:
+        return replace(super().spec(), sim_airframe=self.sim_airframe)
 
 
 class RunObserver(fly_mission.FlightObserver):

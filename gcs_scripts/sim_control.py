@@ -13,6 +13,7 @@ from gcs_scripts.mission_plan import AMSL_FRAMES, RELATIVE_ALT_FRAMES
 from quadsitl import mission_item as mi
 from quadsitl.geodesy import LocalTangentPlane
 from quadsitl.mavlink_udp import MavlinkUdp
+from quadsitl.ports import instance_ports
 
 TRUTH_MATCH_S = 0.1            # truth sample at most this far from the time asked for
 PLACE_COMMANDS = (mi.NAV_WAYPOINT, mi.NAV_TAKEOFF, mi.NAV_LAND, mi.NAV_LOITER_TIME,
@@ -24,7 +25,7 @@ class SimControl:
     status from the simulator's control link. It sends to whoever spoke last: we say hello."""
 
     def __init__(self, instance: int):
-        self.link = MavlinkUdp("udpout", "127.0.0.1", 14600 + instance, 254, 190)
+        self.link = MavlinkUdp("udpout", "127.0.0.1", instance_ports(instance).control, 254, 190)
         self.truth: list[tuple[int, float, float, float]] = []   # (time_boot_ms, n, e, d)
         self.values: dict[str, float] = {}
         self.values_ms = -1

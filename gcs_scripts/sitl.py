@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -26,9 +25,9 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs_scripts.link import Link, LinkError, command_long, connect
 from gcs_scripts.sim_control import SimControl
-from quadsitl.lifetime import child_env
-from quadsitl.ports import claim_instance, release_instance
-from quadsitl.processes import stop_processes
+from quadsitl import launcher
+from quadsitl.launcher import VehicleSpec, process_name, release_instance, stop_vehicle
+from quadsitl.ports import instance_ports
 
 FIRST_INSTANCE = 40          # above what an operator runs by hand (0…)
 INSTANCES = 40
@@ -43,7 +42,7 @@ def free_instance(first: int = FIRST_INSTANCE, count: int = INSTANCES,
                   taken: frozenset = frozenset()) -> int:
     """The first instance from ``first`` whose four ports can be bound now, leased to this
     process (quadsitl.ports) until ``release_instance`` or the stop of a SitlVehicle on it."""
-    i = claim_instance(i for i in range(first, first + count) if i not in taken)
+    i = launcher.free_instance(range(first, first + count), taken=taken)
     if i is not None:
         return i
     raise SitlError(f"no free vehicle instance in {first}..{first + count - 1}")
@@ -78,35 +77,30 @@ class SitlVehicle:
         self._out = tempfile.TemporaryFile(mode="w+")
 
     # ---- processes ------------------------------------------------------------------------
+    def spec(self) -> VehicleSpec:
+        """The vehicle's two processes (quadsitl.launcher); subclasses change it here."""
+        c = self.cfg
+        return VehicleSpec(instance=self.instance, airframe=c.airframe, speed=c.speed,
+                           seed=c.seed, wind=c.wind_ned_mps, sim_params=c.sim_params,
+                           controller=int(c.controller), params=c.params,
+                           storage_dir=self._storage.name, log_dir=c.log_dir, quiet=True)
+
     def commands(self) -> tuple[list[str], list[str]]:
-        c, i = self.cfg, str(self.instance)
-        ap = [sys.executable, "-m", "autopilot", "--instance", i, "--airframe", c.airframe,
-              "--storage-dir", self._storage.name, "--quiet",
-              "--param", f"QS_CTRL={int(c.controller)}"]
-        for name, value in c.params.items():
-            ap += ["--param", f"{name}={value}"]
-        if c.log_dir:
-            ap += ["--log-dir", c.log_dir]
-        sim = [sys.executable, "-m", "simulator", "--instance", i, "--speed", str(c.speed),
-               "--airframe", c.airframe, "--seed", str(c.seed), "--quiet"]
-        if c.wind_ned_mps is not None:
-            sim += ["--wind", ",".join(str(float(w)) for w in c.wind_ned_mps)]
-        for name, value in c.sim_params.items():
-            sim += ["--param", f"{name}={value}"]
-        return ap, sim
+        """(autopilot, simulator) command lines."""
+        return launcher.vehicle_commands(self.spec())
 
     def start(self, timeout_s: float = 60.0) -> "SitlVehicle":
-        env = child_env(dict(os.environ, PYTHONUNBUFFERED="1"))
-        for cmd in self.commands():   # the autopilot first: it binds, PX4 style
-            self.procs.append(subprocess.Popen(cmd, stdout=self._out, stderr=subprocess.STDOUT,
-                                               env=env))
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        # the autopilot first: it binds, PX4 style
+        self.procs += launcher.start_vehicle(None, self._out, self._out, env=env,
+                                             commands=self.commands())
         self.control = SimControl(self.instance)
         end = time.monotonic() + timeout_s
         try:
             while self.link is None:
                 self._check_alive()
                 try:
-                    self.link = connect(f"udpout:127.0.0.1:{18570 + self.instance}",
+                    self.link = connect(f"udpout:127.0.0.1:{instance_ports(self.instance).gcs}",
                                         timeout_s=1.0, target_system=self.sysid)
                 except LinkError:
                     if time.monotonic() > end:
@@ -126,10 +120,11 @@ class SitlVehicle:
     def _check_alive(self) -> None:
         for p in self.procs:
             if p.poll() is not None:
-                raise SitlError(f"{p.args[2]} exited with {p.returncode}: {self.output()}")
+                raise SitlError(f"{process_name(p.args)} exited with {p.returncode}: "
+                                f"{self.output()}")
 
     def stop(self) -> None:
-        stop_processes(self.procs)
+        stop_vehicle(self.procs)
         self.procs = []
         if self.link is not None:
             self.link.close()

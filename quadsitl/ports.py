@@ -8,11 +8,28 @@ import socket
 import tempfile
 import threading
 from collections.abc import Iterable
+from typing import NamedTuple
 
 
-def instance_ports(instance: int) -> tuple[int, int, int, int]:
+class InstancePorts(NamedTuple):
+    sim: int        # the simulator link (HIL), the autopilot binds it
+    api: int        # the API/offboard link the autopilot binds
+    control: int    # the simulator's control link (ground truth, SIM_* parameters)
+    gcs: int        # the ground-station link the autopilot binds
+
+
+def instance_ports(instance: int) -> InstancePorts:
     """Simulator link, API link, simulator control link and GCS link of instance ``i``."""
-    return 4560 + instance, 14580 + instance, 14600 + instance, 18570 + instance
+    return InstancePorts(4560 + instance, 14580 + instance, 14600 + instance, 18570 + instance)
+
+
+def api_peer_port(instance: int) -> int:
+    """Where instance ``i``'s API link sends first (MAVSDK's udpin port): 14540+i, which
+    is instance (i−40)'s API port (PX4's numbering)."""
+    return 14540 + instance
+
+
+MAX_INSTANCE = 65535 - 18570    # the highest instance whose GCS port exists
 
 
 def port_free(port: int) -> bool:

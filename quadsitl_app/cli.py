@@ -12,8 +12,9 @@ from autopilot.control import CONTROLLER_NAMES
 from quadsitl.airframe import available_airframes
 from quadsitl.cliargs import parse_triple
 from quadsitl.cores import fleet_cores
+from quadsitl.launcher import python_args, stop_vehicle
 from quadsitl.lifetime import exit_with_launcher
-from quadsitl.processes import stop_processes
+from quadsitl.ports import api_peer_port, instance_ports
 from quadsitl_app.launch import foxglove_port, start_vehicle
 
 
@@ -112,13 +113,14 @@ def run(args) -> int:
     for k in range(args.count):
         i = args.instance + k
         procs += start_vehicle(args, i, core=cores[k])
+        ports = instance_ports(i)
         print(f"vehicle {i}: system id {1 + i}\n"
               f"  QGroundControl: UDP 14550 (autoconnects; the vehicle sends from "
-              f"127.0.0.1:{18570 + i})\n"
-              f"  MAVSDK:         udpin://0.0.0.0:{14540 + i}\n"
+              f"127.0.0.1:{ports.gcs})\n"
+              f"  MAVSDK:         udpin://0.0.0.0:{api_peer_port(i)}\n"
               f"  MAVProxy:       mavproxy.py --master=udpin:0.0.0.0:14550\n"
               f"  faults/wind:    MAVLink params on the simulator's control link "
-              f"127.0.0.1:{14600 + i}",
+              f"127.0.0.1:{ports.control}",
               flush=True)
         port = foxglove_port(args, i)
         if port:
@@ -138,13 +140,14 @@ def run(args) -> int:
         while not stopping:
             for p in procs:
                 if p.poll() is not None:
-                    print(f"quadsitl: {' '.join(p.args[1:4])} exited with {p.returncode}",
+                    what = " ".join(python_args(p.args)[:3])
+                    print(f"quadsitl: {what} exited with {p.returncode}",
                           file=sys.stderr, flush=True)
                     code = p.returncode or 1
                     stopping = True
             time.sleep(0.1)
     finally:
-        stop_processes(procs)
+        stop_vehicle(procs)
     return code
 
 

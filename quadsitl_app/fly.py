@@ -55,8 +55,9 @@ from quadsitl import mission_item as mi
 from quadsitl.airframe import AirframeError, load_airframe
 from quadsitl.cliargs import parse_param, parse_triple
 from quadsitl.geodesy import LocalTangentPlane
-from quadsitl.ports import port_free
-from quadsitl.processes import process_died, stop_processes
+from quadsitl.launcher import stop_vehicle
+from quadsitl.ports import MAX_INSTANCE, instance_ports, port_free
+from quadsitl.processes import process_died
 from quadsitl_app.launch import start_vehicle, vehicle_log_dir
 
 PROG = "quadsitl fly"
@@ -169,16 +170,17 @@ def check_before_start(args):
                                fly_mission.EXIT_BAD_INPUT)
     if not args.timeout > 0:
         raise FlyError("--timeout must be > 0", fly_mission.EXIT_BAD_INPUT)
-    if not 0 <= args.instance <= 65535 - 18570:
-        raise FlyError(f"--instance must be 0..{65535 - 18570}", fly_mission.EXIT_BAD_INPUT)
+    if not 0 <= args.instance <= MAX_INSTANCE:
+        raise FlyError(f"--instance must be 0..{MAX_INSTANCE}", fly_mission.EXIT_BAD_INPUT)
     try:
         load_airframe(args.airframe)
     except (AirframeError, OSError) as exc:
         raise FlyError(f"airframe: {exc}", fly_mission.EXIT_BAD_INPUT) from None
     i = args.instance
-    busy = [f"{base + i} ({what})" for base, what in (
-        (4560, "simulator link"), (18570, "GCS link"), (14580, "API link"),
-        (14600, "simulator control link")) if not port_free(base + i)]
+    ports = instance_ports(i)
+    busy = [f"{port} ({what})" for port, what in (
+        (ports.sim, "simulator link"), (ports.gcs, "GCS link"), (ports.api, "API link"),
+        (ports.control, "simulator control link")) if not port_free(port)]
     if busy:
         raise FlyError(f"instance {i}: UDP port {', '.join(busy)} on 127.0.0.1 is in use "
                        "(another vehicle running?); choose another --instance",
@@ -187,7 +189,7 @@ def check_before_start(args):
 
 
 def _connect(instance: int, procs, logs, timeout_s: float) -> Link:
-    url = f"udpout:127.0.0.1:{18570 + instance}"
+    url = f"udpout:127.0.0.1:{instance_ports(instance).gcs}"
     end = time.monotonic() + timeout_s
     while True:
         why = process_died(procs, logs)
@@ -276,7 +278,7 @@ def fly(args) -> int:
             if link is not None:
                 link.close()
             running = [p.poll() is None for p in procs]
-            proc_codes = stop_processes(procs, sig=signal.SIGTERM)
+            proc_codes = stop_vehicle(procs, sig=signal.SIGTERM)
             if control is not None:
                 control.poll()
                 control.close()

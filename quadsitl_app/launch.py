@@ -1,36 +1,34 @@
 """Starting a vehicle as ``quadsitl run`` and ``quadsitl fly`` do: the autopilot and the
-simulator of instance I as two processes, with the options both commands share."""
+simulator of instance I as two processes, with the options both commands share (the command
+lines themselves: quadsitl.launcher)."""
 from __future__ import annotations
 
 import os
 import subprocess
-import sys
 
 from autopilot.control import CONTROLLER_NAMES
-from quadsitl.lifetime import child_env
-from quadsitl.processes import stop_processes
+from quadsitl.launcher import VehicleSpec
+from quadsitl.launcher import start_vehicle as start_spec
+from quadsitl.launcher import vehicle_commands as spec_commands
+
+
+def vehicle_spec(args, i: int, ap_extra=(), sim_extra=(), core: int | None = None
+                 ) -> VehicleSpec:
+    """Vehicle ``i`` of the command line ``args``."""
+    ctrl = getattr(args, "controller", "pid")
+    return VehicleSpec(
+        instance=i, airframe=args.airframe, speed=args.speed, seed=args.seed + i,
+        home=args.home or None, wind=args.wind or None,
+        storage_dir=os.path.join(args.storage_dir, f"instance-{i}"),
+        controller=None if ctrl == "pid" else CONTROLLER_NAMES.index(ctrl),
+        params=list(args.param), log_dir=vehicle_log_dir(args, i),
+        foxglove_port=foxglove_port(args, i), ap_args=tuple(ap_extra),
+        sim_args=tuple(sim_extra), cores=None if core is None else {core})
 
 
 def vehicle_commands(args, i: int) -> tuple[list[str], list[str]]:
-    sim = [sys.executable, "-m", "simulator", "--instance", str(i), "--speed", args.speed,
-           "--airframe", args.airframe, "--seed", str(args.seed + i)]
-    if args.home:
-        sim += ["--home", args.home]
-    if args.wind:
-        sim += ["--wind", args.wind]
-    ap = [sys.executable, "-m", "autopilot", "--instance", str(i), "--airframe", args.airframe,
-          "--storage-dir", os.path.join(args.storage_dir, f"instance-{i}")]
-    ctrl = getattr(args, "controller", "pid")
-    if ctrl != "pid":
-        ap += ["--param", f"QS_CTRL={CONTROLLER_NAMES.index(ctrl)}"]
-    for p in args.param:
-        ap += ["--param", p]
-    log_dir = vehicle_log_dir(args, i)
-    if log_dir:
-        ap += ["--log-dir", log_dir]
-    port = foxglove_port(args, i)
-    if port:
-        ap += ["--foxglove-port", str(port)]
+    """(simulator, autopilot) command lines of vehicle ``i``."""
+    ap, sim = spec_commands(vehicle_spec(args, i))
     return sim, ap
 
 
@@ -55,16 +53,5 @@ def start_vehicle(args, i: int, ap_out=None, sim_out=None, ap_extra=(), sim_extr
                   core: int | None = None) -> list[subprocess.Popen]:
     """Start vehicle ``i``: the autopilot first (it binds, PX4 style), then the simulator.
     ``*_out``: a file for the process's stdout and stderr (default: inherit ours); ``core``:
-    both processes on that core only (set before they start, so they see it at once)."""
-    sim_cmd, ap_cmd = vehicle_commands(args, i)
-    pin = None if core is None else (lambda: os.sched_setaffinity(0, {core}))
-    procs = []
-    try:
-        for cmd, extra, out in ((ap_cmd, ap_extra, ap_out), (sim_cmd, sim_extra, sim_out)):
-            procs.append(subprocess.Popen(cmd + list(extra), stdout=out,
-                                          stderr=None if out is None else subprocess.STDOUT,
-                                          preexec_fn=pin, env=child_env()))
-    except OSError:
-        stop_processes(procs)
-        raise
-    return procs
+    both processes on that core only (from their start, so they see it at once)."""
+    return start_spec(vehicle_spec(args, i, ap_extra, sim_extra, core), ap_out, sim_out)

@@ -38,6 +38,7 @@ from simulator.environment import Environment
 from quadsitl.mavlink_fast import HIL_GPS, HIL_SENSOR, HIL_STATE_QUATERNION
 from quadsitl.mavlink_udp import MavlinkUdp, parse_endpoint
 from quadsitl.perf import PerfSamples
+from quadsitl.ports import instance_ports
 from simulator.pacer import Pacer
 from simulator.params import SimParamStore
 from simulator.rig import HoldingStand
@@ -153,9 +154,10 @@ class SimulatorNode:
         self._last_sensor: tuple = ()
 
         sysid = 1 + cfg.instance
-        kind, host, port = parse_endpoint(cfg.link or f"udpout:127.0.0.1:{4560 + cfg.instance}")
+        ports = instance_ports(cfg.instance)
+        kind, host, port = parse_endpoint(cfg.link or f"udpout:127.0.0.1:{ports.sim}")
         self.hil = MavlinkUdp(kind, host, port, sysid, SIM_COMPONENT_ID)
-        cport = cfg.control_port if cfg.control_port is not None else 14600 + cfg.instance
+        cport = cfg.control_port if cfg.control_port is not None else ports.control
         self.control = ControlLink(MavlinkUdp("udpin", "127.0.0.1", cport, sysid,
                                               SIM_COMPONENT_ID), self.store)
         self.pacer = Pacer(cfg.speed)

@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from quadsitl.lifetime import child_env
-from quadsitl.ports import claim_instance, held_instances, release_instance
+from quadsitl import launcher
+from quadsitl.ports import held_instances, release_instance
 from tests import longest_first
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -74,15 +74,13 @@ def free_instance() -> int:
     until the test ends (``_instance_leases``): test workers running beside each other never
     start two vehicles on one instance. Instances rotate, so a test does not reuse the ports
     the last one's processes may still be closing."""
-    start = _next_instance[0] - FIRST_INSTANCE
-    order = [FIRST_INSTANCE + (start + k) % INSTANCES for k in range(INSTANCES)]
-    for _ in range(100):
-        i = claim_instance(order)
-        if i is not None:
-            _next_instance[0] = FIRST_INSTANCE + (i - FIRST_INSTANCE + 1) % INSTANCES
-            return i
-        time.sleep(0.1)   # every one busy: another worker's vehicles are closing
-    raise RuntimeError("no free vehicle instance")
+    # every one busy: another worker's vehicles are closing; ask again for 10 s
+    i = launcher.free_instance(range(FIRST_INSTANCE, FIRST_INSTANCE + INSTANCES),
+                               start_at=_next_instance[0], wait_s=10.0, retry_s=0.1)
+    if i is None:
+        raise RuntimeError("no free vehicle instance")
+    _next_instance[0] = FIRST_INSTANCE + (i - FIRST_INSTANCE + 1) % INSTANCES
+    return i
 
 
 @pytest.fixture(autouse=True)
@@ -98,13 +96,17 @@ class Proc:
     """A child process whose output is collected, stopped (and reaped) at teardown."""
 
     def __init__(self, args: list[str]):
-        """``args`` follow the Python executable; a leading ``taskset -c N`` pins the process."""
+        """``args``: a whole command line (``quadsitl.launcher``'s: the Python executable,
+        perhaps after ``taskset -c N``), or what follows the Python executable, a leading
+        ``taskset -c N`` pinning the process."""
+        if sys.executable in args:
+            cmd, args = list(args), launcher.python_args(args)
+        else:
+            cmd = [sys.executable, *args]
+            if args[:1] == ["taskset"]:
+                cmd = [*args[:3], sys.executable, *args[3:]]
         self.args = args
-        cmd = [sys.executable, *args]
-        if args[:1] == ["taskset"]:
-            cmd = [*args[:3], sys.executable, *args[3:]]
-        self.popen = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, text=True, env=child_env())
+        self.popen = launcher.start_process(cmd, subprocess.PIPE, cwd=REPO, text=True)
 
     def stop(self, sig=None, timeout: float = 10.0) -> tuple[int, str]:
         if self.popen.poll() is None:

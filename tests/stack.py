@@ -11,8 +11,10 @@ import time
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as MAV
 
+from quadsitl.launcher import (VehicleSpec, autopilot_command, simulator_command,
+                                vehicle_commands)
+from quadsitl.ports import instance_ports
 from tests.conftest import free_instance
-
 
 
 SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33)   # Linux's number; Python may lack it
@@ -32,6 +34,19 @@ def deep_receive_buffer(sock: socket.socket) -> None:
             continue
 
 
+def autopilot_args(instance: int, *args: str, quiet: bool = True, **spec) -> list[str]:
+    """Instance ``instance``'s autopilot command line (quadsitl.launcher), ``args`` last;
+    ``spec``: more VehicleSpec fields."""
+    return autopilot_command(VehicleSpec(instance, quiet=quiet, ap_args=args, **spec))
+
+
+def simulator_args(instance: int, *args: str, speed: str | None = "max", quiet: bool = True,
+                   **spec) -> list[str]:
+    """Instance ``instance``'s simulator command line (quadsitl.launcher), ``args`` last."""
+    return simulator_command(VehicleSpec(instance, speed=speed, quiet=quiet, sim_args=args,
+                                         **spec))
+
+
 MID_AIR_M = 0.5     # above the start's height a disarm is in the air
 
 
@@ -40,10 +55,11 @@ class Vehicle:
 
     def __init__(self, instance: int):
         self.instance, self.sysid = instance, 1 + instance
-        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + instance}",
+        ports = instance_ports(instance)
+        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports.gcs}",
                                               source_system=255, source_component=190,
                                               dialect="development")
-        self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + instance}",
+        self.ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports.control}",
                                               source_system=254, source_component=190,
                                               dialect="common")
         for conn in (self.gcs, self.ctl):
@@ -65,13 +81,14 @@ class Vehicle:
 
     @classmethod
     def start(cls, spawn, sim_args=(), ap_args=(), speed: str = "max", quiet: bool = True,
-              prefix: tuple[str, ...] = ()) -> "Vehicle":
-        """Start an autopilot and a simulator on a free instance and attach to them."""
-        i = free_instance()
-        q = ("--quiet",) if quiet else ()
-        spawn(*prefix, "-m", "autopilot", "--instance", str(i), *q, *ap_args)
-        spawn(*prefix, "-m", "simulator", "--instance", str(i), "--speed", speed, *q, *sim_args)
-        return cls(i)
+              cores: set[int] | None = None) -> "Vehicle":
+        """Start an autopilot and a simulator on a free instance and attach to them;
+        ``cores``: both pinned there from their start."""
+        spec = VehicleSpec(free_instance(), speed=speed, quiet=quiet, ap_args=ap_args,
+                           sim_args=sim_args, cores=cores)
+        for cmd in vehicle_commands(spec):
+            spawn(*cmd)
+        return cls(spec.instance)
 
     def close(self) -> None:
         self.gcs.close()

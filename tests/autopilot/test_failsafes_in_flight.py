@@ -15,7 +15,7 @@ from quadsitl.airframe import GRAVITY_MPS2
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MISSION_TYPE_RALLY, MissionItem
 from simulator.params import ImuParams
 from tests.conftest import free_instance
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV, Vehicle, simulator_args
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 NAN = float("nan")
@@ -303,7 +303,7 @@ def test_link_loss_timer_does_not_trip_on_a_heartbeat_gap_within_it_in_wall_time
     i = free_instance()
     spawn("-c", SLOW_WALL_AUTOPILOT, str(AP_WALL_RATE), "--instance", str(i), "--quiet",
           *AP_ARGS, "--param", "NAV_DLL_ACT=3", "--param", f"COM_DL_LOSS_T={timeout_s}")
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet")
+    spawn(*simulator_args(i))
     v = Vehicle(i)
     try:
         v.take_off(8.0, settle_s=1.0)

@@ -15,6 +15,7 @@ from gcs_scripts import log_download
 from gcs_scripts.link import connect
 from quadsitl.flightlog import topics
 from quadsitl.flightlog.reader import read_log
+from quadsitl.ports import instance_ports
 from tests.stack import MAV, Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -27,7 +28,7 @@ def logging_vehicle(spawn):
     """``logging_vehicle(log_dir)`` → (Vehicle, autopilot process); closed at the end."""
     made = []
 
-    def start(log_dir: str, prefix: tuple[str, ...] = (),
+    def start(log_dir: str, cores: set[int] | None = None,
               ap_args: tuple[str, ...] = ()) -> tuple[Vehicle, object]:
         procs = []
 
@@ -36,7 +37,7 @@ def logging_vehicle(spawn):
             procs.append(p)
             return p
 
-        v = Vehicle.start(keep, ap_args=("--log-dir", log_dir, *ap_args), prefix=prefix)
+        v = Vehicle.start(keep, ap_args=("--log-dir", log_dir, *ap_args), cores=cores)
         made.append(v)
         return v, procs[0]
 
@@ -118,7 +119,7 @@ def test_a_lockstep_flight_sharing_one_cpu_is_logged_whole(logging_vehicle, tmp_
     with a CPU to itself, when nothing was tested). The catch-up waits for
     the writer as long as it takes (≤ 0.1 s a tick), so nothing is dropped however slow the
     host or busy the core beside: measured so with a busy process on the same core."""
-    v, _ = logging_vehicle(str(tmp_path), prefix=("taskset", "-c", "0"),
+    v, _ = logging_vehicle(str(tmp_path), cores={0},
                            ap_args=("--log-queue", "300"))
     take_off(v, 3.0)
     v.fly_for(15.0)
@@ -146,7 +147,7 @@ def test_the_log_downloads_over_mavlink_byte_for_byte(logging_vehicle, tmp_path)
     # Disarming closes the file, but its writer thread adds the summary and index in wall
     # time: a download started before that gets the file as it was (a shorter, open log).
     v.wait(lambda: closed_log(path), 20, "the log file closed")
-    link = connect(f"udpout:127.0.0.1:{18570 + v.instance}", timeout_s=10)
+    link = connect(f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}", timeout_s=10)
     try:
         logs = log_download.list_logs(link)
         assert len(logs) == 1 and logs[0].size == os.path.getsize(path)

@@ -13,9 +13,10 @@ import pytest
 
 from quadsitl.flightlog import topics
 from quadsitl.flightlog.reader import read_log
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO, free_instance
 from tests.foxglove_client import FoxgloveClient, free_tcp_port
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV, Vehicle, autopilot_args
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 NAN = float("nan")
@@ -72,7 +73,7 @@ def take_off(v: Vehicle, alt_m: float) -> None:
 
 def upload(v: Vehicle, plan: str) -> None:
     r = subprocess.run([sys.executable, "-m", "gcs_scripts.upload_mission", "--connect",
-                        f"udpout:127.0.0.1:{18570 + v.instance}", plan], cwd=REPO,
+                        f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}", plan], cwd=REPO,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stdout + r.stderr
 
@@ -203,8 +204,7 @@ def test_a_taken_port_stops_the_autopilot_at_start_with_a_reason(spawn):
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        ap = spawn("-m", "autopilot", "--instance", str(free_instance()),
-                   "--foxglove-port", str(port))
+        ap = spawn(*autopilot_args(free_instance(), quiet=False, foxglove_port=port))
         ap.popen.wait(30)   # exits by itself, or the wait times out and the test fails
         code, out = ap.stop()
     assert code == 2, out

@@ -13,8 +13,9 @@ import time
 import pytest
 
 from quadsitl.modes import FlightMode
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO, free_instance
-from tests.stack import Vehicle
+from tests.stack import Vehicle, autopilot_args, simulator_args
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -71,10 +72,10 @@ class MavproxyConsole:
 
 def test_mavproxy_names_modes_sets_a_parameter_and_flies_a_waypoints_file(spawn, tmp_path):
     i = free_instance()
-    spawn("-m", "autopilot", "--instance", str(i), "--quiet")
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet")
+    spawn(*autopilot_args(i))
+    spawn(*simulator_args(i))
     watcher = Vehicle(i)  # a second ground station on the same port, to judge the flight
-    mp = MavproxyConsole(18570 + i, str(tmp_path))
+    mp = MavproxyConsole(instance_ports(i).gcs, str(tmp_path))
     try:
         mp.expect("online system", 60)
         mp.expect("Received", 60, also="parameters")  # the parameter list has been fetched

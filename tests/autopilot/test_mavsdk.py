@@ -13,7 +13,9 @@ from mavsdk.asyncio.plugins.mission import MissionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 from mavsdk.plugins.mission import MissionItem, MissionPlan  # noqa: E402
 
+from quadsitl.ports import api_peer_port  # noqa: E402
 from tests.conftest import free_instance  # noqa: E402
+from tests.stack import autopilot_args, simulator_args  # noqa: E402
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 HOME_LAT, HOME_LON = 47.397742, 8.545594
@@ -35,7 +37,7 @@ async def first(gen, predicate, timeout_s: float):
 async def fly_square_mission(instance: int) -> dict:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{14540 + instance}")
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_peer_port(instance)}")
         system = await sdk.first_autopilot(timeout_s=30.0)
         assert system is not None, "MAVSDK did not discover the autopilot"
         telemetry, action, mission = (TelemetryAsync(system), ActionAsync(system),
@@ -71,9 +73,8 @@ async def fly_square_mission(instance: int) -> dict:
 
 def test_mavsdk_uploads_and_flies_a_mission_then_returns_and_disarms(spawn):
     i = free_instance()
-    spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--param", "RTL_RETURN_ALT=10",
-          "--param", "RTL_DESCEND_ALT=6")
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet")
+    spawn(*autopilot_args(i, "--param", "RTL_RETURN_ALT=10", "--param", "RTL_DESCEND_ALT=6"))
+    spawn(*simulator_args(i))
     r = asyncio.run(fly_square_mission(i))
     assert r["at_end"].relative_altitude_m == pytest.approx(5.0, abs=1.0)
     assert r["home"].latitude_deg == pytest.approx(HOME_LAT, abs=2e-5)  # ~2 m

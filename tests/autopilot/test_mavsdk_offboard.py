@@ -18,6 +18,7 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
 from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw  # noqa: E402
 
 from quadsitl.modes import FlightMode
+from quadsitl.ports import api_peer_port
 from tests.stack import Vehicle
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
@@ -57,7 +58,7 @@ async def fly(v: Vehicle) -> dict:
     sdk = Mavsdk(config)
     await sdk.__aenter__()
     try:
-        await sdk.add_any_connection(f"udpin://127.0.0.1:{14540 + v.instance}")
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{api_peer_port(v.instance)}")
         system = await sdk.first_autopilot(timeout_s=30.0)
         telemetry, action, offboard = (TelemetryAsync(system), ActionAsync(system),
                                        OffboardAsync(system))

@@ -22,9 +22,11 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as MAV
 
 from quadsitl.mission_item import MissionItem
+from quadsitl.ports import instance_ports
 from tests.autopilot.mission import gcs_side as shared_plans
 from tests.conftest import Proc, free_instance
 from tests.lossy_proxy import LossyProxy
+from tests.stack import autopilot_args, simulator_args
 
 pytestmark = pytest.mark.integration
 
@@ -282,7 +284,7 @@ class Autopilot:
 
     @property
     def port(self) -> int:
-        return 18570 + self.instance
+        return instance_ports(self.instance).gcs
 
     def station(self, sysid: int = OTHER_SYSID, compid: int = GCS_COMPID, **kw) -> MissionGcs:
         g = MissionGcs(self.port, self.sysid, sysid, compid, **kw)
@@ -299,8 +301,8 @@ def start_autopilot(spawn):
     def start(*args: str, instance: int | None = None, sim: bool = False) -> Autopilot:
         for attempt in range(3):
             i = free_instance() if instance is None else instance
-            proc = spawn("-m", "autopilot", "--instance", str(i), "--quiet", *args)
-            gcs = MissionGcs(18570 + i, 1 + i)
+            proc = spawn(*autopilot_args(i, *args))
+            gcs = MissionGcs(instance_ports(i).gcs, 1 + i)
             stations.append(gcs)
             try:
                 gcs.connect(proc)
@@ -313,8 +315,7 @@ def start_autopilot(spawn):
                 continue
             sim_proc = None
             if sim:
-                sim_proc = spawn("-m", "simulator", "--instance", str(i), "--speed", "5",
-                                 "--quiet")
+                sim_proc = spawn(*simulator_args(i, speed="5"))
             return Autopilot(i, proc, gcs, sim_proc)
         raise AssertionError("unreachable")
 
@@ -334,8 +335,8 @@ def shared_ap():
     transfer over (the bad-item cases): saves a process start per case."""
     for attempt in range(3):
         i = free_instance()
-        proc = Proc(["-m", "autopilot", "--instance", str(i), "--quiet"])
-        gcs = MissionGcs(18570 + i, 1 + i)
+        proc = Proc(autopilot_args(i))
+        gcs = MissionGcs(instance_ports(i).gcs, 1 + i)
         try:
             gcs.connect(proc)
             break

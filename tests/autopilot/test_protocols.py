@@ -10,7 +10,8 @@ from pymavlink import mavutil
 from autopilot import ftp_server
 from quadsitl.modes import FlightMode
 from quadsitl import mavlink_fast
-from tests.stack import MAV, Vehicle
+from quadsitl.ports import instance_ports
+from tests.stack import MAV, Vehicle, autopilot_args, simulator_args
 
 pytestmark = pytest.mark.integration
 NAN = float("nan")
@@ -94,7 +95,7 @@ def test_protocol_version_is_sent_on_request_as_px4_does(vehicle_factory, how):
     cmd = (MAV.MAV_CMD_REQUEST_MESSAGE, 300) if how == "request_message" else (519, 1)
     msg = MAV.MAVLink_command_long_message(v.sysid, 1, cmd[0], 0, cmd[1], 0, 0, 0, 0, 0, 0)
     try:
-        sock.sendto(msg.pack(mav), ("127.0.0.1", 18570 + v.instance))
+        sock.sendto(msg.pack(mav), ("127.0.0.1", instance_ports(v.instance).gcs))
         found = protocol_versions_heard(sock, 5.0)
     finally:
         sock.close()
@@ -154,8 +155,8 @@ def test_parameters_persist_across_an_autopilot_restart(spawn, tmp_path):
     from tests.conftest import free_instance
     i = free_instance()
     storage = str(tmp_path / "state")
-    ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--storage-dir", storage)
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "2", "--quiet")
+    ap = spawn(*autopilot_args(i, "--storage-dir", storage))
+    spawn(*simulator_args(i, speed="2"))
     v = Vehicle(i)
     try:
         assert v.set_param("MIS_TAKEOFF_ALT", 12.5) == 12.5
@@ -163,7 +164,7 @@ def test_parameters_persist_across_an_autopilot_restart(spawn, tmp_path):
     finally:
         v.close()
     assert ap.stop()[0] == 0
-    spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--storage-dir", storage)
+    spawn(*autopilot_args(i, "--storage-dir", storage))
     v = Vehicle(i)
     try:
         v.gcs.mav.param_request_read_send(v.sysid, 1, b"MIS_TAKEOFF_ALT", -1)
@@ -179,7 +180,7 @@ def test_parameters_persist_across_an_autopilot_restart(spawn, tmp_path):
 def test_two_ground_stations_on_one_port_both_get_telemetry_and_their_own_acks(
         vehicle_factory):
     v = vehicle_factory()
-    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{18570 + v.instance}",
+    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}",
                                        source_system=250, source_component=191,
                                        dialect="common")
     try:

@@ -12,8 +12,9 @@ from autopilot.hal.clock import (FORWARD_JUMP_US, KIND_CLOCK_JUMP, RESTART_BACKS
 from autopilot.hal.mavlink_hil import MavlinkHil
 from quadsitl.modes import FlightMode
 from quadsitl.mavlink_udp import MavlinkUdp
+from quadsitl.ports import instance_ports
 from tests.conftest import free_instance
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV, Vehicle, autopilot_args, simulator_args
 
 EPOCH_US = 1_798_000_000_000_000    # 2026-12-23 in µs since 1970: a PX4-HIL source's stamp
 U64_MAX = 2**64 - 1
@@ -132,9 +133,8 @@ def test_hil_backend_is_boot_relative_and_answers_with_the_simulators_own_time()
 @pytest.mark.slow
 def test_a_simulator_on_unix_epoch_time_flies_takeoff_and_landing(spawn):
     i = free_instance()
-    ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet")
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet",
-          "--time-origin-us", str(EPOCH_US))
+    ap = spawn(*autopilot_args(i))
+    spawn(*simulator_args(i, "--time-origin-us", str(EPOCH_US)))
     v = Vehicle(i)
     try:
         v.take_off(5.0, settle_s=2.0)
@@ -178,10 +178,9 @@ def test_simulator_offsets_every_hil_time_and_keeps_lockstep_on_the_echo(spawn):
     import time
 
     i = free_instance()
-    ap = MavlinkUdp("udpin", "127.0.0.1", 4560 + i, 1 + i, 1)
+    ap = MavlinkUdp("udpin", "127.0.0.1", instance_ports(i).sim, 1 + i, 1)
     origin = 2**64 - 3 * TICK_US
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet",
-          "--time-origin-us", str(origin))
+    spawn(*simulator_args(i, "--time-origin-us", str(origin)))
 
     def next_tick(timeout_s: float = 30.0) -> dict:
         """The timed messages up to the next HIL_SENSOR: type → time_usec."""

@@ -4,8 +4,9 @@ from __future__ import annotations
 import pytest
 
 from quadsitl.modes import FlightMode
+from quadsitl.ports import instance_ports
 from tests.conftest import free_instance
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV, Vehicle, autopilot_args, simulator_args
 
 pytestmark = pytest.mark.integration
 
@@ -79,16 +80,15 @@ def test_unknown_command_is_unsupported_and_the_ack_goes_to_the_sender(vehicle_f
 def test_garbage_on_the_gcs_link_is_ignored(vehicle_factory):
     v = vehicle_factory()
     for junk in (b"\x00", b"\xfd\x10\x00\x00" + b"\x01" * 40, bytes(range(200))):
-        v.gcs.port.sendto(junk, ("127.0.0.1", 18570 + v.instance))
+        v.gcs.port.sendto(junk, ("127.0.0.1", instance_ports(v.instance).gcs))
     assert v.set_param("MIS_TAKEOFF_ALT", 4.0) == 4.0
 
 
 def test_autopilot_can_speak_first_to_a_simulator_that_binds(spawn):
     i = free_instance()
-    port = 4560 + i + 300  # somewhere else than the usual port, both sides told
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet",
-          "--link", f"udpin:127.0.0.1:{port}")
-    spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--sim", f"udpout:127.0.0.1:{port}")
+    port = instance_ports(i).sim + 300  # somewhere else than the usual port, both sides told
+    spawn(*simulator_args(i, "--link", f"udpin:127.0.0.1:{port}"))
+    spawn(*autopilot_args(i, "--sim", f"udpout:127.0.0.1:{port}"))
     v = Vehicle(i)
     try:
         v.wait_prearm_ok(60)  # sensors flow both ways: the estimator converged

@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from gcs_scripts.fly_mission import distance_to_go_m, main
 from gcs_scripts.progress import Position
 from quadsitl import mission_item as mi
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO
 from tests.gcs_scripts.mission_peer import MissionProtocolTestPeer
 from tests.stack import Vehicle
@@ -25,7 +26,7 @@ HOVER = os.path.join(REPO, "mission_files", "seed001_hover_1m.plan")
 def run_tool(instance: int, *args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess:
     """The tool as an operator runs it, output to a pipe (so: plain lines)."""
     return subprocess.run([sys.executable, "-m", "gcs_scripts.fly_mission", "--connect",
-                           f"udpout:127.0.0.1:{18570 + instance}", *args],
+                           f"udpout:127.0.0.1:{instance_ports(instance).gcs}", *args],
                           cwd=REPO, capture_output=True, text=True, timeout=timeout_s)
 
 

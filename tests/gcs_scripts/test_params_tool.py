@@ -8,6 +8,8 @@ import sys
 import pytest
 
 from gcs_scripts.params import main
+from quadsitl.launcher import VehicleSpec, vehicle_commands
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO, Proc, free_instance
 
 pytestmark = pytest.mark.integration
@@ -17,9 +19,8 @@ pytestmark = pytest.mark.integration
 def url():
     """One vehicle for the module: starting it costs more than all the parameter traffic."""
     i = free_instance()
-    procs = [Proc(["-m", "autopilot", "--instance", str(i), "--quiet"]),
-             Proc(["-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet"])]
-    yield f"udpout:127.0.0.1:{18570 + i}"
+    procs = [Proc(cmd) for cmd in vehicle_commands(VehicleSpec(i, speed="max", quiet=True))]
+    yield f"udpout:127.0.0.1:{instance_ports(i).gcs}"
     for p in procs:
         p.stop()
 

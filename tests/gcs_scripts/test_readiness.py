@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs_scripts.readiness.profile import ProfileError, parse_profile
 from gcs_scripts.readiness.result import FAIL, PASS, CheckResult, compare, to_json, to_junit
+from quadsitl.ports import instance_ports
 from tests.stack import MAV, Vehicle
 
 READY_PARAMS = ("--param", "NAV_DLL_ACT=2", "--param", "GF_ACTION=3",
@@ -102,7 +103,7 @@ def test_full_check_with_flight_and_reboot_passes_against_this_sitl(spawn, tmp_p
                                                                  str(tmp_path / "store")))
     try:
         v.wait_message("HOME_POSITION", timeout_s=60)
-        url = f"udpout:127.0.0.1:{18570 + v.instance}"
+        url = f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}"
         code, out = readiness("--connect", url, "--profile", str(profile), "--flight", "--reboot",
                               "--json", str(tmp_path / "r.json"),
                               "--junit", str(tmp_path / "r.xml"))
@@ -189,7 +190,7 @@ def test_a_vehicle_broken_on_purpose_fails_the_matching_checks_naming_the_cause(
     v = Vehicle.start(spawn, speed="1", ap_args=("--param", "GF_ACTION=3",
                                                  "--param", "GF_MAX_HOR_DIST=200",
                                                  "--param", "COM_LOW_BAT_ACT=3"))
-    proxy = MissionCountCutter(18570 + v.instance)
+    proxy = MissionCountCutter(instance_ports(v.instance).gcs)
     try:
         v.wait_message("HOME_POSITION", timeout_s=60)
         # Heartbeats at 4 Hz instead of 1 Hz on the GCS link.

@@ -16,6 +16,7 @@ from gcs_scripts import param_client, params
 from gcs_scripts.param_file import read_params_file
 from gcs_scripts.sitl import SitlVehicle
 from gcs_scripts.tuning.loops import bounds
+from quadsitl.ports import instance_ports
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -58,7 +59,7 @@ def test_quick_tuning_run_writes_loadable_params_beats_zn_where_tuned_and_resume
         lo, hi = bounds(e.name)
         assert lo <= e.value <= hi
     with SitlVehicle() as v:                                  # the file loads onto a vehicle
-        url = f"udpout:127.0.0.1:{18570 + v.instance}"
+        url = f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}"
         assert params.main(["--connect", url, "load", str(tmp_path / "t.params")]) == 0
         v.link.drain()               # PARAM_VALUEs the vehicle broadcast during the load
         for e in entries:

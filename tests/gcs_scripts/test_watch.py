@@ -10,6 +10,7 @@ import pytest
 
 from gcs_scripts.progress import StatusOutput, mode_label, px4_mode_name
 from gcs_scripts.watch import main
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO
 from tests.gcs_scripts.peer_link import LoopbackTestPeer
 from tests.stack import Vehicle
@@ -21,7 +22,7 @@ def test_once_prints_one_line_with_the_mode_name(spawn):
     v = Vehicle.start(spawn)
     v.close()
     r = subprocess.run([sys.executable, "-m", "gcs_scripts.watch", "--connect",
-                        f"udpout:127.0.0.1:{18570 + v.instance}", "--once"],
+                        f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}", "--once"],
                        cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()

@@ -8,6 +8,7 @@ import socket
 
 import pytest
 
+from quadsitl.ports import instance_ports
 from quadsitl_app.cli import build_parser
 from tests.conftest import REPO, free_instance
 from tests.launcher import quadsitl
@@ -73,7 +74,7 @@ def test_bad_field_exits_2_naming_the_item_without_starting_anything(tmp_path):
     # attempt (even the port check before one) would be refused naming the port instead of
     # the file. Proves the order without a wall-clock bound (which a slow host stretches).
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 18570 + i))
+        s.bind(("127.0.0.1", instance_ports(i).gcs))
         code, out, err = quadsitl("fly", str(bad), "--instance", str(i),
                                   "--report", str(report), timeout_s=120)
     assert code == 2
@@ -87,10 +88,11 @@ def test_bad_field_exits_2_naming_the_item_without_starting_anything(tmp_path):
 def test_busy_instance_exits_2_naming_the_port(tmp_path):
     i = free_instance()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 18570 + i))
+        s.bind(("127.0.0.1", instance_ports(i).gcs))
         code, out, err = quadsitl("fly", HOVER, "--instance", str(i), timeout_s=60)
     assert code == 2
-    assert f"instance {i}: UDP port {18570 + i} (GCS link) on 127.0.0.1 is in use" in err
+    gcs = instance_ports(i).gcs
+    assert f"instance {i}: UDP port {gcs} (GCS link) on 127.0.0.1 is in use" in err
     assert "started" not in out
 
 

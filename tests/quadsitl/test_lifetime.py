@@ -12,6 +12,7 @@ from contextlib import contextmanager
 import pytest
 
 from quadsitl.lifetime import ENV, child_env, exit_with_launcher
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO, free_instance
 from tests.launcher import QUADSITL
 
@@ -95,7 +96,8 @@ def test_a_killed_quadsitl_run_takes_its_autopilot_and_simulator_with_it():
                            "the autopilot and the simulator")
         # Both past their start (their links bound, so past the death-signal request), however
         # slow the host: killed earlier, they would stop by the "launcher already gone" check.
-        wait_until(lambda: udp_bound(18570 + i) and udp_bound(14600 + i), 120,
+        ports = instance_ports(i)
+        wait_until(lambda: udp_bound(ports.gcs) and udp_bound(ports.control), 120,
                    "the autopilot's GCS link and the simulator's control link")
         assert all(alive(p) for p in pair)
         run.kill()                              # SIGKILL: it cannot stop them itself
@@ -113,7 +115,8 @@ def test_a_process_whose_parent_is_not_the_named_launcher_outlives_its_parent():
         sim += wait_until(lambda: children(sh.pid), 30, "the simulator")
         # Past its start (the control link bound, so past exit_with_launcher), however slow
         # the host: else it might outlive the shell only by not having asked anything yet.
-        wait_until(lambda: udp_bound(14600 + i), 120, "the simulator's control link")
+        wait_until(lambda: udp_bound(instance_ports(i).control), 120,
+                   "the simulator's control link")
         sh.kill()
         sh.wait(10)
         time.sleep(1.0)

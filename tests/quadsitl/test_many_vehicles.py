@@ -13,7 +13,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as MAV
 
-from quadsitl.ports import claim_instance, port_free, release_instance
+from quadsitl.ports import claim_instance, instance_ports, port_free, release_instance
 from tests.conftest import FIRST_INSTANCE, INSTANCES, REPO
 from tests.launcher import QUADSITL
 
@@ -139,7 +139,7 @@ def test_three_vehicles_fly_together_seen_by_one_station_on_14550(tmp_path):
                                  for s in sysids), 90.0, "a heartbeat from every vehicle")
         # Each vehicle from its own GCS port (the contract's 18570+i), one port per system id.
         assert {s: station.addr[s] for s in sysids} == {
-            1 + first + k: {("127.0.0.1", 18570 + first + k)} for k in range(COUNT)}
+            1 + first + k: {("127.0.0.1", instance_ports(first + k).gcs)} for k in range(COUNT)}
         for s in sysids:
             hb = station.last[s]["HEARTBEAT"]
             assert hb.type == MAV.MAV_TYPE_QUADROTOR and hb.autopilot == MAV.MAV_AUTOPILOT_PX4

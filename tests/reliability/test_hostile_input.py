@@ -16,9 +16,10 @@ from pymavlink.dialects.v20 import common as MAV
 
 from autopilot.link_health import NAMES
 from quadsitl.flightlog.reader import read_log
+from quadsitl.ports import instance_ports
 from tests.reliability import hostile
 from tests.conftest import free_instance
-from tests.stack import Vehicle
+from tests.stack import Vehicle, autopilot_args, simulator_args
 
 pytestmark = pytest.mark.integration
 
@@ -46,7 +47,7 @@ def test_each_kind_is_refused_counted_and_not_obeyed(spawn):
         mav, rng = hostile.packer(), random.Random(5)
         datagrams = [(k, hostile.KINDS[k][0](mav, rng, v.sysid))
                      for k in hostile.KINDS for _ in range(per_kind)]
-        send_all(datagrams, [18570 + v.instance])
+        send_all(datagrams, [instance_ports(v.instance).gcs])
         want: dict[str, int] = {}
         for _, counter in hostile.KINDS.values():
             want[NAMES[counter]] = want.get(NAMES[counter], 0) + per_kind
@@ -79,7 +80,7 @@ def test_simulator_survives_hostile_control_link(spawn):
         v.wait(lambda: "BAD_DGRAM" in v.sim_values, 30, "the simulator's status")
         t0 = v.sim_time_s()
         datagrams = [d for d in hostile.mixed(400, v.sysid) if d[0] in hostile.FRAMING]
-        send_all(datagrams, [14600 + v.instance])
+        send_all(datagrams, [instance_ports(v.instance).control])
         v.wait(lambda: v.sim_values.get("BAD_DGRAM", 0) >= len(datagrams), 30, "BAD_DGRAM")
         assert v.set_sim_param("SIM_TRUTH_RATE", 20.0) == pytest.approx(20.0)
         v.wait(lambda: v.sim_time_s() > t0 + 2.0, 30, "simulated time going on")
@@ -166,17 +167,16 @@ def test_hover_holds_under_10000_hostile_datagrams(spawn, tmp_path):
     own pace; a pace above 1 after a stall is the pacer catching up), and the vehicle going on
     answering: its heartbeat once a simulated second, parameter reads within the flood."""
     i = free_instance()
-    ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--log-dir", str(tmp_path),
-               "--log-split", "run")
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "1", "--quiet",
-          "--param", "SIM_TRUTH_RATE=50")
+    ap = spawn(*autopilot_args(i, "--log-dir", str(tmp_path), "--log-split", "run"))
+    spawn(*simulator_args(i, "--param", "SIM_TRUTH_RATE=50", speed="1"))
     v = Vehicle(i)
     n = 10_000
     try:
         v.take_off(3.0, settle_s=1.0)
         base_rate, before = _rate(v, 2.0)
         ref = [sum(s[k] for s in before) / len(before) for k in (1, 2, 3)]
-        sprayer = Sprayer(hostile.mixed(n, v.sysid), [18570 + i, 14580 + i], 1000.0)
+        ports = instance_ports(i)
+        sprayer = Sprayer(hostile.mixed(n, v.sysid), [ports.gcs, ports.api], 1000.0)
         sprayer.start()
         flood = _watch_flood(v, sprayer)
         sprayer.join(30)

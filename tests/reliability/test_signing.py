@@ -15,10 +15,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import common as MAV
 
 from quadsitl.mavlink_udp import MavlinkUdp
+from quadsitl.ports import instance_ports
 from quadsitl.signing import KEY_FILE, KeyStore, Signing, key_from_text
 from tests.conftest import REPO, free_instance
 from tests.reliability.test_hostile_input import rx_values
-from tests.stack import Vehicle
+from tests.stack import Vehicle, autopilot_args, simulator_args
 
 KEY = bytes(range(1, 33))
 OTHER_KEY = bytes(range(101, 133))
@@ -154,16 +155,15 @@ class SignedVehicle(Vehicle):
 
 def start(spawn, storage: str, key: bytes | None = None, mode: int = 1):
     i = free_instance()
-    ap = spawn("-m", "autopilot", "--instance", str(i), "--quiet", "--storage-dir", storage,
-               "--param", f"MAV_SIGN_CFG={mode}")
-    spawn("-m", "simulator", "--instance", str(i), "--speed", "max", "--quiet")
+    ap = spawn(*autopilot_args(i, "--storage-dir", storage, "--param", f"MAV_SIGN_CFG={mode}"))
+    spawn(*simulator_args(i))
     SignedVehicle.key = key
     return ap, SignedVehicle(i)
 
 
 def raw_send(v: Vehicle, data: bytes) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.sendto(data, ("127.0.0.1", 18570 + v.instance))
+        s.sendto(data, ("127.0.0.1", instance_ports(v.instance).gcs))
 
 
 def param_set(mav, v: Vehicle, value: float) -> bytes:
@@ -223,7 +223,7 @@ def test_vehicle_signing_end_to_end(spawn, tmp_path):
         # The ground-station tools sign with --signing-key, and are ignored without it.
         # A patient tool where it must get through; the refused one is meant to time out.
         tool = [sys.executable, "-m", "gcs_scripts.params", "--connect",
-                f"udpout:127.0.0.1:{18570 + v.instance}", "--heartbeat-timeout"]
+                f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}", "--heartbeat-timeout"]
         ok = subprocess.run([*tool, "20", "--signing-key", KEY.hex(), "set", "MPC_XY_CRUISE",
                              "6"],
                             cwd=REPO, capture_output=True, text=True, timeout=60)
@@ -235,8 +235,9 @@ def test_vehicle_signing_end_to_end(spawn, tmp_path):
         assert cruise(v) == pytest.approx(6.0)
         # The tools with an optional --connect take the key too.
         live = subprocess.run([sys.executable, "-m", "gcs_scripts.analyze", "--connect",
-                               f"udpout:127.0.0.1:{18570 + v.instance}", "--signing-key",
-                               KEY.hex(), "--duration", "1", "--out", str(tmp_path / "live")],
+                               f"udpout:127.0.0.1:{instance_ports(v.instance).gcs}",
+                               "--signing-key", KEY.hex(), "--duration", "1", "--out",
+                               str(tmp_path / "live")],
                               cwd=REPO, capture_output=True, text=True, timeout=60)
         assert live.returncode == 0, live.stderr
         bad = subprocess.run([sys.executable, "-m", "gcs_scripts.readiness", "--connect",

@@ -11,10 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gcs_scripts.link import Link, LinkError, connect
-from quadsitl.lifetime import child_env
+from quadsitl import launcher
 from quadsitl.mission_item import MissionItem
+from quadsitl.ports import instance_ports
 from tests.conftest import REPO, Proc, free_instance
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV, Vehicle, autopilot_args, simulator_args
 
 LAT0, LON0 = 473977420, 85455940      # the simulator's default home, degrees × 1e7
 GRA = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -29,12 +30,11 @@ class Pair:
 
 
 def start_autopilot(spawn, instance: int, *args: str) -> Proc:
-    return spawn("-m", "autopilot", "--instance", str(instance), "--quiet", *args)
+    return spawn(*autopilot_args(instance, *args))
 
 
 def start_simulator(spawn, instance: int, *args: str, speed: str = "max") -> Proc:
-    return spawn("-m", "simulator", "--instance", str(instance), "--speed", speed, "--quiet",
-                 *args)
+    return spawn(*simulator_args(instance, *args, speed=speed))
 
 
 def start_pair(spawn, ap_args=(), sim_args=(), speed: str = "max") -> Pair:
@@ -83,10 +83,12 @@ class LoggedProc:
     """A child process whose output goes to a file, readable while it runs (``output``)."""
 
     def __init__(self, args: list[str], log_path: Path):
-        self.args, self.log_path = args, log_path
+        """``args``: a whole command line (quadsitl.launcher's), or what follows the Python
+        executable."""
+        cmd = list(args) if sys.executable in args else [sys.executable, *args]
+        self.args, self.log_path = launcher.python_args(cmd), log_path
         self._log = open(log_path, "w")
-        self.popen = subprocess.Popen([sys.executable, *args], cwd=REPO, stdout=self._log,
-                                      stderr=subprocess.STDOUT, text=True, env=child_env())
+        self.popen = launcher.start_process(cmd, self._log, cwd=REPO, text=True)
 
     def output(self) -> str:
         return self.log_path.read_text()
@@ -138,8 +140,8 @@ def connect_autopilot(spawn, *args: str, instance: int | None = None,
         deadline = time.monotonic() + timeout_s
         while proc.popen.poll() is None and time.monotonic() < deadline:
             try:
-                return i, proc, connect(f"udpout:127.0.0.1:{18570 + i}", timeout_s=2.0,
-                                        target_system=1 + i)
+                return i, proc, connect(f"udpout:127.0.0.1:{instance_ports(i).gcs}",
+                                        timeout_s=2.0, target_system=1 + i)
             except LinkError:
                 continue
         _, out = proc.stop()

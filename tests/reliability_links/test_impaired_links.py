@@ -18,6 +18,7 @@ from quadsitl.modes import FlightMode
 from gcs_scripts import mission_client, param_client
 from gcs_scripts.link import connect
 from quadsitl.mission_item import MISSION_TYPE_FENCE, MissionItem
+from quadsitl.ports import instance_ports
 from tests.lossy_proxy import LossyProxy
 from tests.reliability_links.pair import (LAT0, LON0, connect_autopilot, item_keys,
                                           start_pair, survey)
@@ -52,7 +53,7 @@ def assert_really_impaired(proxy: LossyProxy) -> None:
 
 def test_60_item_mission_and_a_fence_cross_a_30_percent_loss_link_intact(spawn):
     i, proc, clean = connect_autopilot(spawn)
-    with LossyProxy(("127.0.0.1", 18570 + i), seed=31, **BAD_RADIO) as proxy:
+    with LossyProxy(("127.0.0.1", instance_ports(i).gcs), seed=31, **BAD_RADIO) as proxy:
         bad = impaired(i, proxy)
         try:
             plan = survey(60, seed=3)
@@ -71,7 +72,7 @@ def test_60_item_mission_and_a_fence_cross_a_30_percent_loss_link_intact(spawn):
 
 def test_the_full_parameter_list_and_sets_cross_a_30_percent_loss_link_intact(spawn):
     i, proc, clean = connect_autopilot(spawn)
-    with LossyProxy(("127.0.0.1", 18570 + i), seed=32, **BAD_RADIO) as proxy:
+    with LossyProxy(("127.0.0.1", instance_ports(i).gcs), seed=32, **BAD_RADIO) as proxy:
         bad = impaired(i, proxy)
         try:
             through = param_client.list_all(bad, **RETRY)
@@ -135,7 +136,7 @@ def test_hover_rides_out_a_3_s_outage_and_a_long_one_trips_the_link_loss_failsaf
     # The test watches on a clean link that is no ground station (no GCS heartbeat of its own:
     # a companion computer's); the operator's station is behind the proxy.
     v.heartbeats = False
-    with LossyProxy(("127.0.0.1", 18570 + pair.instance), seed=33, drop=0.1,
+    with LossyProxy(("127.0.0.1", instance_ports(pair.instance).gcs), seed=33, drop=0.1,
                     delay_s=0.01, jitter_s=0.01) as proxy:
         radio = RadioGcs(f"udpout:127.0.0.1:{proxy.port}", v.sysid)
         try:

@@ -16,9 +16,10 @@ import time
 import pytest
 from pymavlink import mavutil
 
+from quadsitl.ports import instance_ports
 from tests.conftest import free_instance
 from tests.reliability_links.pair import pump_for, wait_exit
-from tests.stack import MAV, Vehicle
+from tests.stack import MAV, Vehicle, autopilot_args, simulator_args
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 SAY_WITHIN_S = 15.0     # a generous bound on a loaded machine: the timeouts are 1 s and 2 s
@@ -26,12 +27,11 @@ GYRO = MAV.MAV_SYS_STATUS_SENSOR_3D_GYRO
 
 
 def autopilot(spawn_logged, i: int, name: str = "autopilot"):
-    return spawn_logged(name, "-m", "autopilot", "--instance", str(i), "--quiet")
+    return spawn_logged(name, *autopilot_args(i))
 
 
 def simulator(spawn_logged, i: int, *args: str, name: str = "simulator"):
-    return spawn_logged(name, "-m", "simulator", "--instance", str(i), "--speed", "max",
-                        "--quiet", "--autopilot-timeout", "1", *args)
+    return spawn_logged(name, *simulator_args(i, "--autopilot-timeout", "1", *args))
 
 
 @pytest.fixture
@@ -127,8 +127,8 @@ def test_a_station_that_first_speaks_during_a_pause_still_sees_the_vehicles_heal
     i = free_instance()
     autopilot(spawn_logged, i)
     simulator(spawn_logged, i, "--param", "SIM_PAUSE_T=9")
-    ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + i}", source_system=254,
-                                     source_component=190, dialect="common")
+    ctl = mavutil.mavlink_connection(f"udpout:127.0.0.1:{instance_ports(i).control}",
+                                     source_system=254, source_component=190, dialect="common")
     try:
         deadline, paused = time.monotonic() + 60.0, False
         while not paused and time.monotonic() < deadline:   # the GCS link stays silent

@@ -10,7 +10,9 @@ import time
 import pytest
 from pymavlink import mavutil
 
+from quadsitl.ports import instance_ports
 from tests.conftest import free_instance
+from tests.stack import simulator_args
 
 pytestmark = pytest.mark.integration
 
@@ -22,7 +24,7 @@ class FakeAutopilot:
 
     def __init__(self, instance: int):
         self.instance = instance
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{4560 + instance}",
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{instance_ports(instance).sim}",
                                                source_system=1 + instance, source_component=1,
                                                dialect="common")
         self.last = {}
@@ -69,7 +71,7 @@ class FakeAutopilot:
 def sim(spawn):
     instance = free_instance()
     ap = FakeAutopilot(instance)
-    proc = spawn("-m", "simulator", "--instance", str(instance), "--speed", "max")
+    proc = spawn(*simulator_args(instance, quiet=False))
     yield ap, proc
     ap.close()
 
@@ -79,7 +81,7 @@ def control_link():
     opened = []
 
     def connect(instance: int):
-        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{14600 + instance}",
+        conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{instance_ports(instance).control}",
                                           source_system=255, source_component=190,
                                           dialect="common")
         opened.append(conn)
@@ -293,8 +295,7 @@ def test_udpin_mode_binds_and_answers_whoever_speaks_first(spawn):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    proc = spawn("-m", "simulator", "--instance", str(instance), "--speed", "max",
-                 "--link", f"udpin:127.0.0.1:{port}")
+    proc = spawn(*simulator_args(instance, "--link", f"udpin:127.0.0.1:{port}", quiet=False))
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", dialect="common")
     proc.closers = [conn.close]
     sensor = None
@@ -313,7 +314,7 @@ def test_udpin_mode_binds_and_answers_whoever_speaks_first(spawn):
 def _scripted_flight(spawn, speed: str) -> list[tuple]:
     instance = free_instance()
     ap = FakeAutopilot(instance)
-    spawn("-m", "simulator", "--instance", str(instance), "--speed", speed, "--seed", "11")
+    spawn(*simulator_args(instance, speed=speed, seed=11, quiet=False))
     trace = []
     try:
         for _ in range(400):

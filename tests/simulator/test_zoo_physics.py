@@ -9,6 +9,7 @@ import pytest
 from quadsitl.airframe import GRAVITY_MPS2, available_airframes, hover_command, load_airframe
 from simulator.dynamics import IU_CMD, IU_EFF, IX_RATE, IX_ROTOR, IX_VEL, Stepper, resting_state
 from tests.conftest import free_instance
+from tests.stack import simulator_args
 
 ZOO = available_airframes()
 
@@ -97,8 +98,8 @@ def test_frame_lifts_off_at_full_command(frame):
 @pytest.mark.integration
 @pytest.mark.parametrize("name", ZOO)
 def test_simulator_cli_loads_the_frame_by_name(spawn, name):
-    proc = spawn("-m", "simulator", "--airframe", name, "--instance", str(free_instance()),
-                 "--duration", "0")
+    proc = spawn(*simulator_args(free_instance(), "--duration", "0", speed=None, quiet=False,
+                                 airframe=name))
     proc.popen.wait(timeout=120)
     rc, out = proc.stop()
     assert rc == 0, out
@@ -111,8 +112,8 @@ def test_simulator_cli_loads_a_frame_file_by_path(spawn, tmp_path):
     path = tmp_path / "my_linear.toml"
     path.write_text(resources.files("quadsitl.airframes").joinpath("quad_x_linear.toml")
                     .read_text())
-    proc = spawn("-m", "simulator", "--airframe", str(path), "--instance", str(free_instance()),
-                 "--duration", "0")
+    proc = spawn(*simulator_args(free_instance(), "--duration", "0", speed=None, quiet=False,
+                                 airframe=str(path)))
     proc.popen.wait(timeout=120)
     rc, out = proc.stop()
     assert rc == 0, out
