@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
-from autopilot.commander import Outcome, Result
+from autopilot.flight.commander import Outcome, Result
 from autopilot.control.registry import CONTROLLER_NAMES
 from autopilot.flight.events import FlightEvents
 from autopilot.flight.stack import FlightStack

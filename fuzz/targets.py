@@ -347,7 +347,7 @@ def _param_files_target() -> Target:
     from autopilot.param_file import ParamFile
     from gcs_scripts.param_file import ParamFileError, parse_params
     from quadsitl.paramspec import ParamError
-    from autopilot.vehicle_params import CommanderParams, NavigationParams
+    from autopilot.flight.vehicle_params import CommanderParams, NavigationParams
     from quadsitl.paramspec import ParamStore
     tmp = tempfile.TemporaryDirectory(prefix="fuzz-pf-")
     store = ParamStore({"nav": NavigationParams, "commander": CommanderParams})

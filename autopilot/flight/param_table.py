@@ -6,7 +6,7 @@ builds it for an airframe without building a vehicle (campaign files are checked
 it)."""
 from __future__ import annotations
 
-from autopilot.calibration import GyroCalParams
+from autopilot.flight.calibration import GyroCalParams
 from autopilot.control.attitude_control import AttitudeControlParams
 from autopilot.control.cascade import CascadedPid, CascadeParams
 from autopilot.control.composite import CompositeParams
@@ -19,10 +19,10 @@ from autopilot.control.position_control import PositionControlParams
 from autopilot.control.rate_control import RateControlParams
 from autopilot.control.registry import ControllerSelectParams
 from autopilot.estimator import EkfParams
-from autopilot.failsafe import FailsafeParams
-from autopilot.manual_control import ManualControlParams
-from autopilot.offboard import OffboardParams
-from autopilot.vehicle_params import (CommanderParams, LandDetectorParams, NavigationParams,
+from autopilot.flight.failsafe import FailsafeParams
+from autopilot.flight.manual_control import ManualControlParams
+from autopilot.flight.offboard import OffboardParams
+from autopilot.flight.vehicle_params import (CommanderParams, LandDetectorParams, NavigationParams,
                                       TelemetryParams)
 from quadsitl.airframe import load_airframe
 from quadsitl.paramspec import ParamStore

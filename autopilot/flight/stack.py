@@ -21,25 +21,25 @@ import math
 
 import numpy as np
 
-from autopilot.commander import (EXTERNAL_MODES, NO_POSITION_MODES, Commander, HealthReport,
+from autopilot.flight.commander import (EXTERNAL_MODES, NO_POSITION_MODES, Commander, HealthReport,
                                  Outcome, Result)
 from autopilot.control.cascade import (AttitudeOverride, CascadedPid, TrajectorySetpoint,
                                        VehicleState)
 from autopilot.control.registry import ControllerRegistry
 from autopilot.estimator import BaroSample, Ekf, GpsSample
-from autopilot.failsafe import Action, Failsafe, FailsafeInputs
+from autopilot.flight.failsafe import Action, Failsafe, FailsafeInputs
 from autopilot.flight.events import (SEVERITY_CRITICAL, SEVERITY_INFO, SEVERITY_WARNING,
                                      FlightEvents)
 from autopilot.flight.param_table import build_param_store
 from quadsitl.geofence import Geofence, zones_from_items
-from autopilot.hover_learning import HoverLearning
-from autopilot.land_detector import LandDetector
-from autopilot.mission_executor import MissionExecutor
+from autopilot.flight.hover_learning import HoverLearning
+from autopilot.flight.land_detector import LandDetector
+from autopilot.flight.mission_executor import MissionExecutor
 from quadsitl.modes import FlightMode
-from autopilot.motor_monitor import MotorMonitor
-from autopilot.navigator import Navigator
-from autopilot.offboard import elapsed_on_link_s
-from autopilot.pilot_inputs import PilotInputs, climbing
+from autopilot.flight.motor_monitor import MotorMonitor
+from autopilot.flight.navigator import Navigator
+from autopilot.flight.offboard import elapsed_on_link_s
+from autopilot.flight.pilot_inputs import PilotInputs, climbing
 from quadsitl import mission_item as mi
 from quadsitl.earth import earth_field_ned_gauss
 from quadsitl.geodesy import LocalTangentPlane

@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mavlink import standard_modes, telemetry
-from autopilot.calibration import GyroCalibration
-from autopilot.commander import Outcome, Result
+from autopilot.flight.calibration import GyroCalibration
+from autopilot.flight.commander import Outcome, Result
 from quadsitl.modes import FlightMode
 from autopilot.mavlink.streams import MSG_IDS
 from quadsitl.mavlink_fast import PROTOCOL_VERSION, EncodedMessage

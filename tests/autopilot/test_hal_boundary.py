@@ -18,12 +18,7 @@ import autopilot.flight
 
 FORBIDDEN = ("pymavlink", "quadsitl.mavlink_udp", "quadsitl.mavlink_fast",
              "autopilot.hal.mavlink_hil", "autopilot.node")
-CORE_MODULES = ("autopilot.navigator", "autopilot.commander", "autopilot.failsafe",
-                "autopilot.mission_executor", "autopilot.land_detector",
-                "autopilot.motor_monitor", "autopilot.jerk_limited",
-                "autopilot.trajectory", "autopilot.orbit",
-                "autopilot.mission_heading", "autopilot.vehicle_params",
-                "autopilot.calibration", "autopilot.hal")
+CORE_MODULES = ("autopilot.hal",)   # the packages below are checked whole, module by module
 CORE_PACKAGES = (autopilot.control, autopilot.estimator, autopilot.flight)
 
 

@@ -214,7 +214,7 @@ def test_param_file_fsyncs_the_file_before_the_rename_and_the_directory_after(tm
 
     monkeypatch.setattr(os, "fsync", fsync)
     monkeypatch.setattr(os, "replace", replace)
-    from autopilot.vehicle_params import NavigationParams
+    from autopilot.flight.vehicle_params import NavigationParams
     store = ParamStore({"nav": NavigationParams})
     ParamFile(str(tmp_path)).save(store)
     assert [c for c, _ in calls] == ["fsync-file", "rename", "fsync-dir"]

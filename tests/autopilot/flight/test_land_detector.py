@@ -2,8 +2,8 @@
 normalised thrust against the learned hover thrust, and never while holding height."""
 from __future__ import annotations
 
-from autopilot.land_detector import LandDetector
-from autopilot.vehicle_params import LandDetectorParams
+from autopilot.flight.land_detector import LandDetector
+from autopilot.flight.vehicle_params import LandDetectorParams
 
 HOVER = 0.5
 STILL = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))

@@ -1,5 +1,5 @@
 """OFFBOARD building blocks: setpoint decoding per type_mask and frame, validation, the stream
-monitor's entry/loss timing, and the loss action (autopilot.offboard)."""
+monitor's entry/loss timing, and the loss action (autopilot.flight.offboard)."""
 from __future__ import annotations
 
 import math
@@ -9,9 +9,9 @@ import pytest
 from autopilot.control.attitude_control import AttitudeControlParams
 from autopilot.control.cascade import VehicleState
 from autopilot.control.position_control import PositionControlParams
-from autopilot.manual_control import ManualControlParams
+from autopilot.flight.manual_control import ManualControlParams
 from quadsitl.modes import FlightMode
-from autopilot.offboard import (
+from autopilot.flight.offboard import (
     NO_LOCAL_POSITION, NO_OFFBOARD_SIGNAL, LossAction, OffboardLimits, OffboardMonitor,
     OffboardParams, OffboardSetpoint, TextThrottle, decode_attitude_target, decode_global_int,
     decode_local_ned, offboard_entry_refusal, offboard_loss_action)
@@ -483,7 +483,8 @@ def test_new_parameters_do_not_clash_with_the_node_parameter_store():
     from autopilot.control.mixer import MixerParams
     from autopilot.control.rate_control import RateControlParams
     from autopilot.estimator import EkfParams
-    from autopilot.vehicle_params import CommanderParams, LandDetectorParams, NavigationParams
+    from autopilot.flight.vehicle_params import (CommanderParams, LandDetectorParams,
+                                                 NavigationParams)
     from autopilot.control.cascade import CascadeParams
     store = ParamStore({"nav": NavigationParams, "commander": CommanderParams,
                         "land": LandDetectorParams, "ekf": EkfParams,

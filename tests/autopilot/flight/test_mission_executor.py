@@ -10,12 +10,12 @@ from dataclasses import replace
 import pytest
 
 from autopilot.control.cascade import VehicleState
-from autopilot.mission_executor import MissionExecutor
-from autopilot.mission_heading import Heading
+from autopilot.flight.mission_executor import MissionExecutor
+from autopilot.flight.mission_heading import Heading
 from quadsitl.modes import FlightMode
-from autopilot.navigator import Navigator
-from autopilot.orbit import Orbit
-from autopilot.vehicle_params import NavigationParams
+from autopilot.flight.navigator import Navigator
+from autopilot.flight.orbit import Orbit
+from autopilot.flight.vehicle_params import NavigationParams
 from quadsitl import mission_item as mi
 
 NAN = float("nan")

@@ -7,8 +7,8 @@ import pytest
 
 from autopilot.control.cascade import VehicleState
 from quadsitl.modes import FlightMode
-from autopilot.navigator import TAKEOFF_BRAKE_MPS2, Navigator, braking_distance_m
-from autopilot.vehicle_params import NavigationParams
+from autopilot.flight.navigator import TAKEOFF_BRAKE_MPS2, Navigator, braking_distance_m
+from autopilot.flight.vehicle_params import NavigationParams
 
 
 def state_at(x, y, z, yaw=0.0) -> VehicleState:

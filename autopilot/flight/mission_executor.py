@@ -33,11 +33,11 @@ import math
 from collections.abc import Callable
 
 from autopilot.control.cascade import TrajectorySetpoint
-from autopilot.jerk_limited import JerkLimitedPoint, corner_speed_mps
-from autopilot.mission_heading import Heading, wrap_pi
-from autopilot.orbit import Orbit
-from autopilot.trajectory import MotionLimits, arrived, velocity_toward
-from autopilot.vehicle_params import NavigationParams
+from autopilot.flight.jerk_limited import JerkLimitedPoint, corner_speed_mps
+from autopilot.flight.mission_heading import Heading, wrap_pi
+from autopilot.flight.orbit import Orbit
+from autopilot.flight.trajectory import MotionLimits, arrived, velocity_toward
+from autopilot.flight.vehicle_params import NavigationParams
 from quadsitl import mission_item as mi
 
 NAN = float("nan")

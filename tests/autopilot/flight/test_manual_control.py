@@ -1,5 +1,5 @@
-"""Stick input and the stick modes (autopilot.manual_control): MANUAL_CONTROL decoding, the loss
-timer, POSCTL velocity/hold, ALTCTL tilt as acceleration, altitude and yaw hold."""
+"""Stick input and the stick modes (autopilot.flight.manual_control): MANUAL_CONTROL decoding,
+the loss timer, POSCTL velocity/hold, ALTCTL tilt as acceleration, altitude and yaw hold."""
 from __future__ import annotations
 
 import math
@@ -8,7 +8,7 @@ import pytest
 
 from autopilot.control.cascade import VehicleState
 from autopilot.control.position_control import PositionControlParams
-from autopilot.manual_control import (
+from autopilot.flight.manual_control import (
     CENTRED, MAX_YAW_LEAD_RAD, NO_LOCAL_POSITION, NO_MANUAL_CONTROL, AltitudeControlTask,
     ManualControlInput, ManualControlParams, PositionControlTask, Sticks, deadzone, expo,
     manual_entry_refusal, sticks_from_manual_control)

@@ -13,13 +13,14 @@ import math
 from dataclasses import dataclass
 
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
-from autopilot.manual_control import (AltitudeControlTask, ManualControlInput,
+from autopilot.flight.manual_control import (AltitudeControlTask, ManualControlInput,
                                       ManualControlParams, PositionControlTask,
                                       manual_entry_refusal)
 from quadsitl.modes import FlightMode
-from autopilot.offboard import (OffboardLimits, OffboardMonitor, OffboardParams, TextThrottle,
-                                decode_attitude_target, decode_global_int, decode_local_ned,
-                                offboard_entry_refusal, offboard_loss_action)
+from autopilot.flight.offboard import (
+    OffboardLimits, OffboardMonitor, OffboardParams, TextThrottle, decode_attitude_target,
+    decode_global_int, decode_local_ned, offboard_entry_refusal, offboard_loss_action,
+)
 
 _LABELS = {FlightMode.OFFBOARD: "Offboard", FlightMode.POSCTL: "Position",
            FlightMode.ALTCTL: "Altitude"}

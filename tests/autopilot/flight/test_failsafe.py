@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.failsafe import Action, Failsafe, FailsafeInputs, FailsafeParams
+from autopilot.flight.failsafe import Action, Failsafe, FailsafeInputs, FailsafeParams
 
 AIR = dict(armed=True, in_air=True)
 

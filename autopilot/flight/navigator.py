@@ -16,11 +16,11 @@ from __future__ import annotations
 import math
 
 from autopilot.control.cascade import TrajectorySetpoint, VehicleState
-from autopilot.jerk_limited import JerkLimitedPoint
-from autopilot.mission_executor import MissionExecutor
+from autopilot.flight.jerk_limited import JerkLimitedPoint
+from autopilot.flight.mission_executor import MissionExecutor
 from quadsitl.modes import FlightMode
-from autopilot.trajectory import LineSegment, MotionLimits, arrived, velocity_toward
-from autopilot.vehicle_params import NavigationParams
+from autopilot.flight.trajectory import LineSegment, MotionLimits, arrived, velocity_toward
+from autopilot.flight.vehicle_params import NavigationParams
 from quadsitl.rotation import euler_from_quat
 
 NAN = float("nan")

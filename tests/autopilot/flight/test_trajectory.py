@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from autopilot.trajectory import LineSegment, MotionLimits, velocity_toward
+from autopilot.flight.trajectory import LineSegment, MotionLimits, velocity_toward
 
 
 def test_setpoint_cruises_then_brakes_and_stops_exactly_at_the_end():
@@ -59,8 +59,8 @@ def test_velocity_toward_by_hand():
 ])
 def test_a_jerk_limited_stop_never_turns_back_nor_passes_the_target(acc, jerk, cruise, v0,
                                                                       dist):
-    from autopilot.jerk_limited import JerkLimitedPoint
-    from autopilot.trajectory import arrived
+    from autopilot.flight.jerk_limited import JerkLimitedPoint
+    from autopilot.flight.trajectory import arrived
     limits = MotionLimits(cruise, 3.0, 1.5, acc, jerk)
     pt = JerkLimitedPoint((0.0, 0.0, 0.0), (v0, 0.0, 0.0), jerk, acc)
     xs = []

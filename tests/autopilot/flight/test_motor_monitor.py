@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from autopilot.control.mixer import effectiveness_matrix
-from autopilot.motor_monitor import MotorMonitor
+from autopilot.flight.motor_monitor import MotorMonitor
 from quadsitl.airframe import load_airframe
 
 DT_S = 0.004

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from autopilot.vehicle_params import NavigationParams
+from autopilot.flight.vehicle_params import NavigationParams
 
 NAN = float("nan")
 YAW_DONE_RAD = math.radians(0.5)

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from autopilot.control.position_control import PositionControlParams
-from autopilot.vehicle_params import LandDetectorParams
+from autopilot.flight.vehicle_params import LandDetectorParams
 
 THR_MIN_DEFAULT = PositionControlParams().thr_min    # MPC_THR_MIN's default, one declaration
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.calibration import CAL_DURATION_S, GyroCalibration
+from autopilot.flight.calibration import CAL_DURATION_S, GyroCalibration
 
 DT = 0.004
 

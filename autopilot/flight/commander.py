@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from quadsitl.modes import FlightMode
-from autopilot.vehicle_params import CommanderParams
+from autopilot.flight.vehicle_params import CommanderParams
 
 
 class Result(IntEnum):

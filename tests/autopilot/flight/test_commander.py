@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import pytest
 
-from autopilot.commander import Commander, HealthReport, Result
+from autopilot.flight.commander import Commander, HealthReport, Result
 from quadsitl.modes import FlightMode
-from autopilot.vehicle_params import CommanderParams
+from autopilot.flight.vehicle_params import CommanderParams
 
 HEALTHY = HealthReport(True, True, True, True, True, True, True)
 

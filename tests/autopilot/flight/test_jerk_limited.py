@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from autopilot.jerk_limited import (JerkLimitedPoint, _brake_distance_m, corner_speed_mps,
+from autopilot.flight.jerk_limited import (JerkLimitedPoint, _brake_distance_m, corner_speed_mps,
                                     speed_limit_along, stop_speed_mps)
-from autopilot.trajectory import MotionLimits, arrived, velocity_toward
+from autopilot.flight.trajectory import MotionLimits, arrived, velocity_toward
 
 DT = 0.008          # the navigator's 125 Hz
 J, A, V = 4.0, 3.0, 5.0

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.jerk_limited import JerkLimitedPoint, speed_limit_along, stop_speed_mps
+from autopilot.flight.jerk_limited import JerkLimitedPoint, speed_limit_along, stop_speed_mps
 
 
 class LineSegment:
