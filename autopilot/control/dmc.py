@@ -56,17 +56,13 @@ periods, so the DMC runs on every 5th sample.
 """
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import io
 import math
-import os
-import sys
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from quadsitl.c_stdout import quiet_stdout
 from quadsitl.paramspec import param
 
 from .channel_models import ChannelModel
@@ -138,36 +134,6 @@ def dmc_gain(a: np.ndarray, p: int, m: int, q: float, r: float) -> tuple[np.ndar
     qm = q * np.eye(p)
     k = np.linalg.solve(mat.T @ qm @ mat + r * np.eye(m), mat.T @ qm)
     return k, k[0].copy()
-
-
-def _c_fflush() -> None:
-    try:
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):
-        pass
-
-
-@contextlib.contextmanager
-def quiet_stdout():
-    """Silence C-level stdout (qpOASES prints its licence banner whenever a solver is built).
-    The C stdio buffer is flushed inside, or a banner buffered there would surface later."""
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError):
-        yield
-        return
-    null = os.open(os.devnull, os.O_WRONLY)
-    try:
-        _c_fflush()
-        os.dup2(null, 1)
-        with contextlib.redirect_stdout(io.StringIO()):   # casadi may print through Python
-            yield
-    finally:
-        _c_fflush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(null)
 
 
 _QP_CACHE: dict[int, ca.Function] = {}

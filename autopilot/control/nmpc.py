@@ -63,12 +63,12 @@ import casadi as ca
 import numpy as np
 
 from quadsitl.airframe import GRAVITY_MPS2, Airframe, load_airframe
+from quadsitl.c_stdout import quiet_stdout
 from quadsitl.paramspec import param
 
 from ._fmath import quat4
 from .cascade import CascadedPid, CascadeStatus, TrajectorySetpoint, VehicleState
 from .channel_models import wrap_pi
-from .dmc import quiet_stdout
 from .mixer import effectiveness_matrix
 
 _isfinite = math.isfinite

@@ -276,8 +276,8 @@ def test_cascade_update_costs_less_than_three_units_of_this_hosts_python_work():
     # interleaved so both see the same load, medians compared. Measured 1.50–1.60 reference
     # units (≈ 40 µs against 26 µs here, under a load of 14 on 2 cores); 3 fails only on a
     # clear regression (2×). The absolute speed (20× real time at 250 Hz needs < 200 µs for
-    # everything) is what ``python -m autopilot.control.bench`` measures.
-    from autopilot.control.bench import _inputs
+    # everything) is what ``python bench/cascade_cost.py`` measures.
+    from bench.cascade_cost import _inputs
     n = 2000
     c = CascadedPid()
     states, sps = _inputs(n, numpy_inputs=False)

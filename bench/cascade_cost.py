@@ -1,4 +1,4 @@
-"""Cost of one cascade update: ``python -m autopilot.control.bench [--n N]``.
+"""Cost of one cascade update: ``python bench/cascade_cost.py [--n N]``.
 
 Feeds CascadedPid (Python, and with the compiled inner loop) a closed-loop-like stream (hover
 with noisy estimates, then a 5 m step that saturates velocity, tilt and mixer, with NaN samples
@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 import time
 
 import numpy as np
 
-from quadsitl.airframe import load_airframe
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
 
-from .cascade import CascadedPid, TrajectorySetpoint, VehicleState
+from autopilot.control.cascade import CascadedPid, TrajectorySetpoint, VehicleState  # noqa: E402
+from quadsitl.airframe import load_airframe  # noqa: E402
 
 DT = 0.004
 
@@ -69,10 +73,10 @@ def bench_cascade(n: int = 20000, numpy_inputs: bool = False,
 
 def bench_stages(n: int = 20000) -> dict[str, float]:
     """Mean µs of each stage alone on representative inputs."""
-    from .attitude_control import AttitudeControl
-    from .mixer import Mixer
-    from .position_control import PositionControl
-    from .rate_control import RateControl
+    from autopilot.control.attitude_control import AttitudeControl
+    from autopilot.control.mixer import Mixer
+    from autopilot.control.position_control import PositionControl
+    from autopilot.control.rate_control import RateControl
     af = load_airframe()
     nan3 = (math.nan,) * 3
     pc, att, rc, mix = PositionControl(af), AttitudeControl(), RateControl(), Mixer(af)
