@@ -72,6 +72,10 @@ class Vehicle:
         self.sim_values: dict[str, float] = {}   # the simulator's NAMED_VALUE_FLOAT (TD_SPD, …)
         self.sim_params: dict[str, float] = {}   # its PARAM_VALUEs
         self.disarms: list[tuple[str, float]] = []   # (STATUSTEXT, truth altitude m) each
+        # (truth samples so far, the latest one's time s, the vehicle's ATTITUDE time s) at
+        # each disarm: a truth record that stopped would show here
+        self.disarm_clocks: list[tuple] = []
+        self.foreign = 0   # messages from another system id, dropped (a station filters them)
         self.mid_air_disarm_expected = False   # a test that cuts the motors in flight says so
         self.heartbeats = True    # False: the ground station falls silent (link-loss tests)
         self.heartbeat_period_s = 1.0   # wall time between our heartbeats (GCS link)
@@ -101,7 +105,8 @@ class Vehicle:
         if self.mid_air_disarm_expected:
             return
         high = [(text, round(alt, 2)) for text, alt in self.disarms if alt > max_alt_m]
-        assert not high, f"disarmed in the air: {high}"
+        assert not high, (f"disarmed in the air: {high}; clocks (truth samples, truth t, "
+                          f"vehicle t) {self.disarm_clocks}; {self.foreign} foreign messages")
 
     # ---- receiving ------------------------------------------------------------------------
     def pump(self) -> None:
@@ -120,15 +125,25 @@ class Vehicle:
         for m in iter(lambda: self.gcs.recv_match(blocking=False), None):
             got = True
             t = m.get_type()
+            if m.get_srcSystem() != self.sysid and t != "BAD_DATA":
+                self.foreign += 1
+                continue
             self.last[t] = m
             self.log.append(m)
             if t == "STATUSTEXT":
                 self.texts.append(m.text)
                 if m.text.startswith("Disarmed"):
                     self.disarms.append((m.text, self.truth_alt_m()))
+                    att = self.last.get("ATTITUDE")
+                    self.disarm_clocks.append((
+                        len(self.truth), self.truth[-1][0] if self.truth else None,
+                        att.time_boot_ms * 1e-3 if att is not None else None))
         for m in iter(lambda: self.ctl.recv_match(blocking=False), None):
             got = True
             t = m.get_type()
+            if m.get_srcSystem() != self.sysid and t != "BAD_DATA":
+                self.foreign += 1
+                continue
             if t == "LOCAL_POSITION_NED":
                 self.truth.append((m.time_boot_ms * 1e-3, m.x, m.y, m.z))
             elif t == "NAMED_VALUE_FLOAT":

@@ -94,7 +94,8 @@ def test_default_autopilot_flies_every_zoo_frame_and_learns_its_hover_thrust(
     v.wait_message("MISSION_ITEM_REACHED", lambda m: m.seq == 4, since=mark, timeout_s=300)
     v.wait(lambda: not v.armed, 300, "the landing's disarm")
     v.fly_for(1.0)
-    assert len(v.disarms) == 1 and v.disarms[0][1] < 0.3, v.disarms
+    assert len(v.disarms) == 1 and v.disarms[0][1] < 0.3, (v.disarms, v.disarm_clocks,
+                                                           v.foreign)
     assert v.sim_values.get("TD_MAX", math.inf) <= 1.0, v.sim_values
 
 
