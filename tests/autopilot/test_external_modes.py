@@ -15,6 +15,11 @@ NAN = float("nan")
 POSITION_MASK = 0b0000_1101_1111_1000    # x, y, z and yaw used (MAVSDK set_position_ned)
 VELOCITY_MASK = 0b0000_1101_1100_0111    # vx, vy, vz and yaw used (MAVSDK set_velocity_ned)
 STREAM_HZ = 20.0                          # wall time, as an offboard program streams
+# The stick-loss timer counts wall time too (the slower of it and simulated time): PX4's 0.5 s
+# is shorter than a stall of this test's own stream on a loaded core (one of a busy host's
+# cores, shared with its vehicle, lost the sticks mid-climb and flew Return). The stick tests
+# keep a margin of seconds; the loss itself is still flown, after the streams stop.
+STICK_LOSS = ("--param", "COM_RC_LOSS_T=3")
 
 
 def airborne(v: Vehicle, alt_m: float = 5.0) -> None:
@@ -91,7 +96,7 @@ def test_offboard_needs_a_stream_follows_position_and_velocity_and_fails_safe(ve
 
 
 def test_position_mode_flies_on_sticks_and_holds_when_centred(vehicle_factory):
-    v = vehicle_factory()
+    v = vehicle_factory(ap_args=STICK_LOSS)
     airborne(v)
     assert set_mode(v, FlightMode.POSCTL) == MAV.MAV_RESULT_TEMPORARILY_REJECTED
     centre = sticks(v)
@@ -113,7 +118,7 @@ def test_position_mode_flies_on_sticks_and_holds_when_centred(vehicle_factory):
 
 
 def test_altitude_mode_climbs_on_throttle_and_sticks_lost_return_home(vehicle_factory):
-    v = vehicle_factory()
+    v = vehicle_factory(ap_args=STICK_LOSS)
     airborne(v)
     stream(v, sticks(v), 1.0)
     assert set_mode(v, FlightMode.ALTCTL) == MAV.MAV_RESULT_ACCEPTED
