@@ -98,8 +98,8 @@ class GcsMessages:
             target = (m.target, 0) if t == "MANUAL_CONTROL" else (m.target_system,
                                                                   m.target_component)
             if target[0] in (0, self.node.sysid) and target[1] in (0, MAV_COMP_ID_AUTOPILOT1):
-                home_alt = self.node.stack.home[2] if self.node.stack.home is not None else math.nan
                 s = self.node.stack
+                home_alt = s.home[2] if s.home is not None else math.nan
                 refused = s.pilot.refused
                 why = s.pilot.on_message(
                     m, s.state, s.ltp.ned_from_geodetic if s.ltp else None, home_alt,
